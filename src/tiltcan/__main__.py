@@ -1,0 +1,5 @@
+import sys
+
+from tiltcan.cli import main
+
+sys.exit(main())
