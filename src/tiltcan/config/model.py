@@ -1,0 +1,20 @@
+"""The whole settings tree: one frozen dataclass, each table owned by its subsystem."""
+
+from dataclasses import dataclass, field
+
+from tiltcan.estimation.settings import EstimationSettings
+from tiltcan.live.settings import BusSettings, DaemonSettings
+from tiltcan.pipeline.settings import InputsSettings, OutputsSettings
+
+
+@dataclass(frozen=True)
+class Settings:
+    bus: BusSettings = field(default_factory=BusSettings)
+    daemon: DaemonSettings = field(default_factory=DaemonSettings)
+    inputs: InputsSettings = field(default_factory=InputsSettings)
+    outputs: OutputsSettings = field(default_factory=OutputsSettings)
+    estimation: EstimationSettings = field(default_factory=EstimationSettings)
+
+
+# What a parameter file (written by ``tiltcan calibrate``) may set, besides ``[meta]``.
+PARAMS_TABLES = ("estimation.pendulum", "estimation.alg3")

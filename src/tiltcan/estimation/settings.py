@@ -1,0 +1,58 @@
+"""Settings of the estimators (TOML table ``[estimation]``). Angles in the TOML are deg."""
+
+from dataclasses import dataclass, field
+
+from tiltcan.schema import setting
+
+ESTIMATORS = ("accel", "pendulum", "alg1", "alg2", "alg3", "kalman")
+MEASUREMENTS = ("accel", "pendulum", "alg1", "alg2", "alg3")
+
+
+@dataclass(frozen=True)
+class PendulumSettings:
+    """The pendulum's normalised parameters (eq. 20-22): C and I_p divided by m g l_p."""
+
+    damping: float = setting(0.02, unit="s", min=0.0, max=10.0, doc="C / (m g l_p), viscous damping")
+    inertia: float = setting(0.006, unit="s^2", min=0.0, max=10.0, doc="I_p / (m g l_p), inertia about P2")
+
+
+@dataclass(frozen=True)
+class DifferentiatorSettings:
+    window: int = setting(8, unit="samples", min=2, max=256, doc="w of eq. 22; window of the causal differentiators")
+    prefilter_hz: float = setting(40.0, unit="Hz", min=0.0, max=1000.0, doc="low-pass before differentiating; 0 = off")
+
+
+@dataclass(frozen=True)
+class Alg3Settings:
+    """Algorithm 3 (eq. 30) parameters; fixed until live supervision updates them."""
+
+    k: float = setting(0.02, unit="s", min=-8.0, max=8.0, doc="K: coefficient of phi_dot inside asin")
+    l: float = setting(0.006, unit="s^2", min=-8.0, max=8.0, doc="L: coefficient of phi_ddot inside asin")
+    m: float = setting(-0.006, unit="s^2", min=-8.0, max=8.0, doc="M: coefficient of G_d inside asin")
+    n: float = setting(0.0, unit="s", min=-8.0, max=8.0, doc="N: coefficient of the gyro rate outside asin")
+
+
+@dataclass(frozen=True)
+class KalmanSettings:
+    measurement: str = setting("alg2", choices=MEASUREMENTS, doc="measurement fused with the gyro (eq. 8-11)")
+    gyro_noise: float = setting(0.05, unit="deg/s/sqrt(Hz)", min=0.0, exclusive_min=True, max=100.0, doc="gyro white-noise density")
+    bias_walk: float = setting(0.002, unit="deg/s/sqrt(s)", min=0.0, max=10.0, doc="gyro bias random walk")
+    measurement_noise: float = setting(0.5, unit="deg", min=0.0, exclusive_min=True, max=90.0, doc="measurement noise (1 sigma)")
+
+
+@dataclass(frozen=True)
+class OutputFilterSettings:
+    enabled: bool = setting(False, doc="apply the paper's FIR low-pass to every angle output")
+    taps: int = setting(51, unit="taps", min=3, max=511, doc="FIR length (the paper: 50th order = 51 taps)")
+    cutoff_hz: float = setting(20.0, unit="Hz", min=0.1, max=500.0, doc="FIR cut-off")
+    rate_hz: float = setting(1000.0, unit="Hz", min=10.0, max=10000.0, doc="rate the FIR runs at (inputs resampled)")
+
+
+@dataclass(frozen=True)
+class EstimationSettings:
+    primary: str = setting("kalman", choices=ESTIMATORS, doc="estimator sent as TiltAngle")
+    pendulum: PendulumSettings = field(default_factory=PendulumSettings)
+    differentiator: DifferentiatorSettings = field(default_factory=DifferentiatorSettings)
+    alg3: Alg3Settings = field(default_factory=Alg3Settings)
+    kalman: KalmanSettings = field(default_factory=KalmanSettings)
+    output_filter: OutputFilterSettings = field(default_factory=OutputFilterSettings)
