@@ -1,0 +1,84 @@
+"""The log loop: a recorded log through the pipeline, driven by the log's timestamps."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable, Iterable, Iterator
+
+import can
+
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from tiltcan.config import Settings
+from tiltcan.logs.formats import FrameWriter, read_frames
+from tiltcan.pipeline import Pipeline
+
+
+@dataclass
+class ProcessReport:
+    """What a run over a log did, for the closing summary."""
+
+    frames_in: int = 0
+    frames_out: int = 0
+    first_time: float | None = None
+    last_time: float | None = None
+    counters: dict[str, int] = field(default_factory=dict)
+    reasons: dict[str, int] = field(default_factory=dict)
+
+
+def run_frames(
+    pipeline: Pipeline,
+    frames: Iterable[can.Message],
+    on_input: Callable[[can.Message], None] | None = None,
+) -> Iterator[can.Message]:
+    """Feed ``frames`` in order, yielding every output frame due before each one.
+
+    Outputs are emitted at their own scheduled times, in the input's time base; after
+    the last input frame, the outputs due up to its timestamp are flushed.
+    """
+    last = None
+    for msg in frames:
+        t = msg.timestamp
+        while pipeline.next_due() <= t:
+            yield from pipeline.tick(pipeline.next_due())
+        pipeline.feed(msg)
+        last = t
+        if on_input is not None:
+            on_input(msg)
+    if last is not None:
+        while pipeline.next_due() <= last:
+            yield from pipeline.tick(pipeline.next_due())
+
+
+def process_log(
+    source: Path | str,
+    target: Path | str,
+    settings: Settings,
+    on_input: Callable[[can.Message], None] | None = None,
+) -> ProcessReport:
+    """Run the pipeline over the log ``source`` and write its outputs to ``target``."""
+    pipeline = Pipeline(settings)
+    report = ProcessReport()
+    frames = read_frames(source)
+    channel: list[object] = []
+
+    def seen(msg: can.Message) -> None:
+        if report.first_time is None:
+            report.first_time = msg.timestamp
+            channel.append(msg.channel)
+        report.last_time = msg.timestamp
+        if on_input is not None:
+            on_input(msg)
+
+    with FrameWriter(target) as writer:
+        for out in run_frames(pipeline, frames, seen):
+            if channel and channel[0] is not None:
+                out.channel = channel[0]
+            writer.write(out)
+    report.frames_in = pipeline.counters.frames_in
+    report.frames_out = writer.frames
+    report.counters = pipeline.counters.as_dict()
+    report.reasons = dict(sorted(pipeline.reasons.items()))
+    return report

@@ -1,0 +1,267 @@
+"""The one pipeline: frames in, output frames out. No sockets, no files, no clocks.
+
+    frames -> decode + E2E check -> input store (deadlines) -> estimators
+           -> encode + E2E -> frames
+
+``tiltcan process`` drives it with a log's timestamps, ``tiltcan run`` with a
+fixed-rate scheduler, ``tiltcan demo`` with a simulation; all three share this class.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Callable
+
+import can
+
+from typing import TYPE_CHECKING
+from tiltcan.errors import FrameError
+from tiltcan.estimation import EstimatorBank, Estimates, requires
+from tiltcan.pipeline.diagnostics import Counters, saturate
+from tiltcan.pipeline.inputs import INPUT_MESSAGE, InputStore
+from tiltcan.pipeline.schedule import OutputSchedule
+from tiltcan.wire import Codec
+from tiltcan.wire.contract import TILT_STATUS
+from tiltcan.wire.e2e import CounterVerdict
+
+if TYPE_CHECKING:
+    from tiltcan.config import Settings
+
+# Output messages by group, and the setting that may override their cycle time.
+_GROUP_OF_PREFIX = (
+    ("TiltEstimate", "estimate_cycle_ms"),
+    ("TiltAlgorithms", "algorithms_cycle_ms"),
+    ("TiltDiag", "diag_cycle_ms"),
+    ("TiltParams", "params_cycle_ms"),
+)
+# Which estimate each TiltAlgorithms signal carries.
+_ALGORITHM_SIGNALS = {
+    "TiltAccel": "accel",
+    "TiltPendulum": "pendulum",
+    "TiltAlg1": "alg1",
+    "TiltAlg2": "alg2",
+    "TiltAlg3": "alg3",
+    "TiltKalman": "kalman",
+}
+_USED_INPUTS = frozenset({"pendulum", "gyro", "accel"})  # pot is a reference only
+_BITS16 = 16
+_BITS8 = 8
+
+
+class Pipeline:
+    """Timestamped frames in; timestamped, protected output frames out."""
+
+    def __init__(self, settings: Settings, codec: Codec | None = None) -> None:
+        self.codec = codec if codec is not None else Codec()
+        self.settings = settings
+        self.counters = Counters()
+        self.reasons: dict[str, int] = {}  # why frames were rejected, for reports
+        self.inputs = InputStore(settings.inputs)
+        self.bank = EstimatorBank(settings.estimation)
+        self._input_of_id = {
+            self.codec.message(msg).frame_id: name for name, msg in INPUT_MESSAGE.items()
+        }
+        self.input_ids = frozenset(self._input_of_id)
+        self.schedule = OutputSchedule(self._periods(settings))
+        self._builders: dict[str, Callable[[Estimates], dict[str, object]]] = {}
+        for name in (s.name for s in self.schedule.slots):
+            self._builders[name] = self._builder_for(name)
+        self._needed, self._optional = self._roles(settings)
+        self.status = TILT_STATUS["INIT"]
+        self._initialised = False
+        self._asin_latched = False
+        self._last_pot = math.nan
+
+    # -- configuration -----------------------------------------------------------
+
+    def _periods(self, settings: Settings) -> dict[str, float]:
+        periods = {}
+        for message in self.codec.db.messages:
+            for prefix, key in _GROUP_OF_PREFIX:
+                if message.name.startswith(prefix):
+                    override = getattr(settings.outputs, key)
+                    ms = override if override > 0 else message.cycle_time
+                    if not ms:
+                        raise FrameError(f"{message.name} has no GenMsgCycleTime", message.frame_id)
+                    periods[message.name] = ms / 1000.0
+        return periods
+
+    @staticmethod
+    def _roles(settings: Settings) -> tuple[frozenset[str], frozenset[str]]:
+        needed = requires(settings.estimation.primary, settings.estimation)
+        return needed, _USED_INPUTS - needed
+
+    def reload(self, settings: Settings) -> None:
+        """New settings without losing the schedule, the counters or filter state."""
+        self.settings = settings
+        self.inputs.reconfigure(settings.inputs)
+        self.bank.reload(settings.estimation)
+        self.schedule.set_periods(self._periods(settings))
+        self._needed, self._optional = self._roles(settings)
+
+    # -- inputs ------------------------------------------------------------------
+
+    def _reject(self, counter: str, reason: str) -> None:
+        setattr(self.counters, counter, getattr(self.counters, counter) + 1)
+        self.reasons[reason] = self.reasons.get(reason, 0) + 1
+
+    def feed(self, msg: can.Message) -> None:
+        """Take one received frame; bad frames are counted, never raised."""
+        self.counters.frames_in += 1
+        if msg.is_error_frame:
+            self.note_bus_error(msg)
+            return
+        name = self._input_of_id.get(msg.arbitration_id)
+        if name is None or msg.is_extended_id:
+            self.counters.ignored_frames += 1
+            return
+        t = msg.timestamp
+        if not math.isfinite(t):
+            self._reject("invalid_frames", f"{name}: timestamp not finite")
+            return
+        self.schedule.start(t)
+        state = self.inputs[name]
+        try:
+            decoded = self.codec.decode(msg)
+        except FrameError as exc:
+            self._reject("invalid_frames", f"{name}: {exc.reason.split(':')[0]}")
+            return
+        if state.settings.e2e:
+            if decoded.crc_ok is False:
+                self._reject("e2e_errors", f"{name}: bad CRC")
+                return
+            if decoded.counter is not None:
+                result = state.counter.update(decoded.counter, state.frames_elapsed(t))
+                if result.verdict is CounterVerdict.REPEATED or result.verdict is CounterVerdict.INVALID:
+                    self._reject("e2e_errors", f"{name}: counter {result.verdict.value}")
+                    return
+                self.counters.frames_lost += result.lost
+        if state.seen and t < state.last_time:
+            self._reject("invalid_frames", f"{name}: timestamp went back")
+            return
+        state.accept(t)
+        self.counters.inputs_used += 1
+        v = decoded.values
+        if name == "pendulum":
+            self.bank.on_pendulum(t, v["PendulumAngle"])
+        elif name == "gyro":
+            self.bank.on_gyro(t, v["GyroRate"])
+        elif name == "accel":
+            self.bank.on_accel(t, v["AccelX"], v["AccelY"])
+        else:
+            self._last_pot = v["PotAngle"]
+
+    # -- bus events from the live loop -----------------------------------------------
+
+    def note_overrun(self, ticks: int = 1) -> None:
+        self.counters.loop_overruns += ticks
+
+    def note_bus_error(self, msg: can.Message | None = None) -> None:
+        self.counters.bus_errors += 1
+
+    def note_tx_dropped(self, frames: int = 1) -> None:
+        self.counters.tx_dropped += frames
+
+    # -- outputs -----------------------------------------------------------------
+
+    def start(self, t0: float) -> None:
+        """Start the output schedule at ``t0`` (the first frame or tick does it too)."""
+        self.schedule.start(t0)
+
+    def next_due(self) -> float:
+        return self.schedule.next_due()
+
+    def tick(self, now: float) -> list[can.Message]:
+        """Every output frame due at or before ``now``, each stamped with its due time."""
+        self.schedule.start(now)
+        due = self.schedule.take_due(now)
+        if not due:
+            return []
+        est = self.bank.estimates()
+        self._update_status(due[-1][0], est)
+        if self.bank.take_asin_saturated():
+            self._asin_latched = True
+        out = [self.codec.encode(name, self._builders[name](est), t_due) for t_due, name in due]
+        self.counters.frames_out += len(out)
+        return out
+
+    def _missing(self, now: float) -> frozenset[str]:
+        return self.inputs.missing(now, self.schedule.started if self.schedule.started is not None else now)
+
+    def _update_status(self, now: float, est: Estimates) -> None:
+        self._now = now
+        self._missing_now = self._missing(now)
+        primary = est.value(self.settings.estimation.primary)
+        needed_seen = all(self.inputs[n].seen for n in self._needed)
+        if not self._initialised:
+            if needed_seen and math.isfinite(primary):
+                self._initialised = True
+            else:
+                self.status = TILT_STATUS["INIT"]
+                return
+        if self._needed & self._missing_now or not math.isfinite(primary):
+            self.status = TILT_STATUS["INVALID"]
+        elif self._optional & self._missing_now:
+            self.status = TILT_STATUS["DEGRADED"]
+        else:
+            self.status = TILT_STATUS["OK"]
+
+    def _available(self, estimator: str) -> bool:
+        return not (requires(estimator, self.settings.estimation) & self._missing_now)
+
+    def _builder_for(self, name: str) -> Callable[[Estimates], dict[str, object]]:
+        if name == "TiltEstimate":
+            return self._estimate_signals
+        if name.startswith("TiltAlgorithms"):
+            signals = [s.name for s in self.codec.message(name).signals if s.name in _ALGORITHM_SIGNALS]
+            return lambda est: self._algorithm_signals(est, signals)
+        if name.startswith("TiltDiag"):
+            return self._diag_signals
+        if name.startswith("TiltParams"):
+            return self._params_signals
+        raise FrameError(f"no content defined for output {name}")
+
+    def _estimate_signals(self, est: Estimates) -> dict[str, object]:
+        ok = self.status in (TILT_STATUS["OK"], TILT_STATUS["DEGRADED"])
+        gyro_ok = "gyro" not in self._missing_now and self.inputs["gyro"].seen
+        return {
+            "TiltStatus": self.status,
+            "TiltAngle": est.value(self.settings.estimation.primary) if ok else math.nan,
+            "TiltRate": est.rate if gyro_ok else math.nan,
+        }
+
+    def _algorithm_signals(self, est: Estimates, signals: list[str]) -> dict[str, object]:
+        return {
+            s: est.value(_ALGORITHM_SIGNALS[s]) if self._available(_ALGORITHM_SIGNALS[s]) else math.nan
+            for s in signals
+        }
+
+    def _diag_signals(self, est: Estimates) -> dict[str, object]:
+        c, missing = self.counters, self._missing_now
+        asin, self._asin_latched = self._asin_latched, False
+        pot = self.inputs["pot"]
+        return {
+            "DiagPendulumTimeout": int("pendulum" in missing),
+            "DiagGyroTimeout": int("gyro" in missing),
+            "DiagAccelTimeout": int("accel" in missing),
+            "DiagAsinSaturated": int(asin),
+            "DiagE2EErrors": saturate(c.e2e_errors, _BITS16),
+            "DiagFramesLost": saturate(c.frames_lost, _BITS16),
+            "DiagLoopOverrun": saturate(c.loop_overruns, _BITS16),
+            "DiagPotTimeout": int(pot.seen and "pot" in missing),
+            "DiagGyroBias": est.gyro_bias,
+            "DiagInvalidFrames": saturate(c.invalid_frames, _BITS16),
+            "DiagBusErrors": saturate(c.bus_errors, _BITS8),
+            "DiagTxDropped": saturate(c.tx_dropped, _BITS8),
+        }
+
+    @staticmethod
+    def _params_signals(est: Estimates) -> dict[str, object]:
+        return {
+            "ParamK": est.k,
+            "ParamL": est.l,
+            "ParamM": est.m,
+            "ParamN": est.n,
+            "SupervisionCost": est.supervision_cost,
+            "SupervisionUpdates": est.supervision_updates,
+        }

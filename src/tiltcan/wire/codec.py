@@ -1,0 +1,210 @@
+"""Decode input frames and encode output frames with the DBC, E2E included."""
+
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import dataclass
+from pathlib import Path
+
+import can
+import cantools
+from cantools.database import Message
+from cantools.database.namedsignalvalue import NamedSignalValue
+
+from tiltcan.errors import DatabaseError, FrameError
+from tiltcan.resources import dbc_path
+from tiltcan.wire import contract, e2e
+
+
+@dataclass(frozen=True, slots=True)
+class Decoded:
+    """One decoded frame: physical values; ``crc_ok``/``counter`` None without E2E."""
+
+    name: str
+    values: dict[str, float]
+    counter: int | None
+    crc_ok: bool | None
+
+
+@dataclass(frozen=True, slots=True)
+class _SignalLimits:
+    name: str
+    minimum: float
+    maximum: float
+    has_sna: bool
+
+
+def _e2e_names(message: Message) -> tuple[str | None, str | None]:
+    names = {s.name for s in message.signals}
+    crc, counter = f"{message.name}Crc", f"{message.name}Counter"
+    return (crc if crc in names else None, counter if counter in names else None)
+
+
+def _contract_problems(db: cantools.database.Database) -> list[str]:
+    by_name = {m.name: m for m in db.messages}
+    problems = []
+    for stem, signals in {**contract.INPUT_MESSAGES, **contract.OUTPUT_MESSAGES}.items():
+        if stem in contract.SPLITTABLE:
+            frames = [m for n, m in by_name.items() if re.fullmatch(rf"{stem}[A-Z]?", n)]
+        else:
+            frames = [by_name[stem]] if stem in by_name else []
+        if not frames:
+            problems.append(f"message {stem} missing")
+            continue
+        present = {s.name for m in frames for s in m.signals}
+        problems += [f"signal {stem}.{s} missing" for s in signals if s not in present]
+        for m in frames:
+            crc, counter = _e2e_names(m)
+            if crc is None or counter is None:
+                problems.append(f"message {m.name} lacks {m.name}Crc/{m.name}Counter")
+    return problems
+
+
+def load_database(path: Path | str | None = None) -> cantools.database.Database:
+    """Load the DBC strictly and check it carries every contract name."""
+    path = Path(path) if path is not None else dbc_path()
+    try:
+        db = cantools.database.load_file(str(path), strict=True)
+    except FileNotFoundError as exc:
+        raise DatabaseError(f"DBC {path}: no such file") from exc
+    except (OSError, UnicodeDecodeError) as exc:
+        raise DatabaseError(f"DBC {path}: cannot read: {exc}") from exc
+    except Exception as exc:  # cantools raises several unrelated parse error types
+        raise DatabaseError(f"DBC {path}: not a valid DBC: {exc}") from exc
+    problems = _contract_problems(db)
+    if problems:
+        raise DatabaseError(f"DBC {path}: does not implement the wire contract: {'; '.join(problems)}")
+    return db
+
+
+class Codec:
+    """The DBC, with messages cached by ID and by name, and a counter per output."""
+
+    def __init__(self, dbc: Path | str | None = None) -> None:
+        self.db = load_database(dbc)
+        self._by_id: dict[int, Message] = {m.frame_id: m for m in self.db.messages}
+        self._by_name: dict[str, Message] = {m.name: m for m in self.db.messages}
+        self._e2e = {m.name: _e2e_names(m) for m in self.db.messages}
+        self._limits = {m.name: self._signal_limits(m) for m in self.db.messages}
+        # Range-checked on decode: every signal but the E2E header (whose faults E2E counts).
+        self._checked = {
+            name: tuple(lim for lim in lims if lim.name not in self._e2e[name])
+            for name, lims in self._limits.items()
+        }
+        self._counters: dict[str, int] = {}
+
+    @staticmethod
+    def _signal_limits(message: Message) -> tuple[_SignalLimits, ...]:
+        return tuple(
+            _SignalLimits(
+                s.name,
+                -math.inf if s.minimum is None else float(s.minimum),
+                math.inf if s.maximum is None else float(s.maximum),
+                bool(s.choices) and contract.SNA in {str(v) for v in s.choices.values()},
+            )
+            for s in message.signals
+        )
+
+    def message(self, name: str) -> Message:
+        try:
+            return self._by_name[name]
+        except KeyError as exc:
+            raise DatabaseError(f"DBC has no message {name}") from exc
+
+    def message_by_id(self, frame_id: int) -> Message | None:
+        return self._by_id.get(frame_id)
+
+    def names(self) -> list[str]:
+        return list(self._by_name)
+
+    # -- inputs -----------------------------------------------------------------
+
+    def decode(self, msg: can.Message) -> Decoded:
+        """Decode one received frame; raises FrameError saying why it is unusable."""
+        fid = msg.arbitration_id
+        if msg.is_error_frame:
+            raise FrameError("error frame", fid)
+        if msg.is_remote_frame:
+            raise FrameError("remote frame", fid)
+        if msg.is_extended_id:
+            raise FrameError("extended (29-bit) ID", fid)
+        message = self._by_id.get(fid)
+        if message is None:
+            raise FrameError("unknown ID", fid)
+        data = bytes(msg.data)
+        if len(data) != message.length:
+            raise FrameError(f"DLC {len(data)}, {message.name} has {message.length}", fid)
+        try:
+            values = message.decode(data, decode_choices=True, scaling=True)
+        except Exception as exc:  # cantools' decode errors have no common base
+            raise FrameError(f"undecodable {message.name}: {exc}", fid) from exc
+        for lim in self._checked[message.name]:
+            v = values[lim.name]
+            if isinstance(v, NamedSignalValue):
+                if v.name == contract.SNA:
+                    raise FrameError(f"{lim.name} is {v.name}", fid)
+                values[lim.name] = v = v.value
+            if not lim.minimum <= v <= lim.maximum:
+                raise FrameError(f"{lim.name}={v:g} outside [{lim.minimum:g}, {lim.maximum:g}]", fid)
+        crc_name, counter_name = self._e2e[message.name]
+        if crc_name is None:
+            return Decoded(message.name, values, None, None)
+        return Decoded(message.name, values, e2e.counter_of(data), e2e.crc_ok(fid, data))
+
+    # -- outputs ----------------------------------------------------------------
+
+    def _sanitise(self, name: str, signals: dict[str, object]) -> dict[str, object]:
+        """NaN/inf -> SNA (or the minimum), out of range -> clamped to the DBC range."""
+        out: dict[str, object] = {}
+        for lim in self._limits[name]:
+            if lim.name not in signals:
+                continue
+            v = signals[lim.name]
+            if isinstance(v, str):
+                out[lim.name] = v
+                continue
+            x = float(v)  # type: ignore[arg-type]
+            if not math.isfinite(x):
+                out[lim.name] = contract.SNA if lim.has_sna else (lim.minimum if math.isfinite(lim.minimum) else 0.0)
+            else:
+                out[lim.name] = min(max(x, lim.minimum), lim.maximum)
+        return out
+
+    def encode(
+        self,
+        name: str,
+        signals: dict[str, object],
+        timestamp: float,
+        counter: int | None = None,
+    ) -> can.Message:
+        """One protected frame of message ``name``.
+
+        The counter auto-increments per message (0..14) unless given; the CRC is
+        computed after the payload is packed. Non-finite values become SNA, others
+        are clamped to the DBC's range, so encoding never fails on a bad estimate.
+        """
+        message = self.message(name)
+        crc_name, counter_name = self._e2e[name]
+        values = self._sanitise(name, signals)
+        if counter_name is not None:
+            if counter is None:
+                counter = self._counters.get(name, -1)
+                counter = e2e.next_counter(counter)
+                self._counters[name] = counter
+            values[counter_name] = counter
+        if crc_name is not None:
+            values[crc_name] = 0
+        try:
+            data = bytearray(message.encode(values, strict=True, padding=False))
+        except Exception as exc:  # cantools' encode errors have no common base
+            raise FrameError(f"cannot encode {name}: {exc}", message.frame_id) from exc
+        if crc_name is not None:
+            e2e.protect(message.frame_id, data)
+        return can.Message(
+            timestamp=timestamp,
+            arbitration_id=message.frame_id,
+            is_extended_id=False,
+            dlc=message.length,
+            data=data,
+        )
