@@ -17,4 +17,20 @@ class BusSettings:
 class DaemonSettings:
     log_level: str = setting("info", choices=LOG_LEVELS, doc="log level on stderr")
     reconnect_min_s: float = setting(0.1, unit="s", min=0.01, max=60.0, doc="first retry delay after a bus fault")
-    reconnect_max_s: float = setting(2.0, unit="s", min=0.01, max=600.0, doc="longest retry delay (exponential backoff)")
+    reconnect_max_s: float = setting(
+        1.0, unit="s", min=0.01, max=600.0,
+        doc="longest retry delay (exponential backoff); bounds how long outputs stay off after the link returns",
+    )
+    overrun_ms: float = setting(
+        5.0, unit="ms", min=0.1, max=1000.0,
+        doc="a tick starting this late after its deadline counts as an overrun (DiagLoopOverrun)",
+    )
+    status_interval_s: float = setting(1.0, unit="s", min=0.1, max=3600.0, doc="how often STATUS= (sd_notify) is updated")
+    error_log_interval_s: float = setting(
+        10.0, unit="s", min=0.0, max=3600.0,
+        doc="unexpected errors in the loop are logged at most once per this interval per kind (all are counted)",
+    )
+    fatal_after_s: float = setting(
+        10.0, unit="s", min=0.1, max=3600.0,
+        doc="exit non-zero (systemd restarts the service) when every loop turn has failed for this long",
+    )

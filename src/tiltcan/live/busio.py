@@ -1,0 +1,252 @@
+"""The CAN bus as the live loop sees it: open, receive, send, and survive faults.
+
+:class:`BusManager` wraps one python-can bus. Link down (ENETDOWN) and interface
+removed (ENODEV, ENXIO) close the bus and retry opening it with exponential
+backoff, so the daemon keeps ticking and resumes by itself when the link returns.
+A full transmit queue (ENOBUFS, or python-can's "Transmit buffer full") drops the
+frame: sends never block. Anything else is raised to the loop, which logs it.
+"""
+
+from __future__ import annotations
+
+import enum
+import errno
+import logging
+from typing import Callable, Iterable
+
+import can
+
+from tiltcan.errors import BusError
+from tiltcan.live.clock import Clock
+from tiltcan.live.settings import BusSettings
+
+log = logging.getLogger(__name__)
+
+BusFactory = Callable[[BusSettings, list[dict]], can.BusABC]
+
+# linux/can/error.h: error classes in the error frame's CAN ID
+ERROR_CLASSES = {
+    0x001: "tx-timeout",
+    0x002: "lost-arbitration",
+    0x004: "controller",
+    0x008: "protocol",
+    0x010: "transceiver",
+    0x020: "no-ack",
+    0x040: "bus-off",
+    0x080: "bus-error",
+    0x100: "restarted",
+    0x200: "counters",
+}
+
+
+def error_classes(msg: can.Message) -> list[str]:
+    """Names of the error classes set in an error frame (linux/can/error.h)."""
+    cid = msg.arbitration_id
+    return [name for bit, name in ERROR_CLASSES.items() if cid & bit] or ["unspecified"]
+
+
+class Fault(enum.Enum):
+    LINK_DOWN = "link down"
+    NO_DEVICE = "interface removed"
+    TX_FULL = "transmit queue full"
+    OTHER = "other"
+
+
+_FAULTS = {
+    errno.ENETDOWN: Fault.LINK_DOWN,
+    errno.ENODEV: Fault.NO_DEVICE,
+    errno.ENXIO: Fault.NO_DEVICE,
+    errno.ENOBUFS: Fault.TX_FULL,
+    errno.EAGAIN: Fault.TX_FULL,
+}
+
+
+def fault_errno(exc: BaseException) -> int | None:
+    """The errno behind a python-can or OS error (following ``__cause__``)."""
+    seen = 0
+    while exc is not None and seen < 5:
+        code = getattr(exc, "error_code", None)
+        if code is None and isinstance(exc, OSError):
+            code = exc.errno
+        if isinstance(code, int):
+            return code
+        exc = exc.__cause__  # type: ignore[assignment]
+        seen += 1
+    return None
+
+
+def classify(exc: BaseException, sending: bool = False) -> Fault:
+    """Which bus fault ``exc`` is. On send, a python-can error without errno is
+    python-can's own "Transmit buffer full" (select timed out), i.e. TX_FULL."""
+    code = fault_errno(exc)
+    if code is not None:
+        return _FAULTS.get(code, Fault.OTHER)
+    if sending and isinstance(exc, can.CanOperationError) and "buffer full" in str(exc).lower():
+        return Fault.TX_FULL
+    return Fault.OTHER
+
+
+def receive_filters(ids: Iterable[int]) -> list[dict]:
+    """Kernel receive filters passing exactly ``ids`` (11-bit, data frames)."""
+    return [{"can_id": i, "can_mask": 0x7FF, "extended": False} for i in sorted(ids)]
+
+
+def default_factory(settings: BusSettings, filters: list[dict]) -> can.BusABC:
+    return can.Bus(interface=settings.interface, channel=settings.channel, can_filters=filters)
+
+
+class SendResult(enum.Enum):
+    SENT = "sent"
+    DROPPED = "dropped"  # transmit queue full
+    DOWN = "down"        # no bus at the moment
+
+
+class BusManager:
+    """One python-can bus with reconnect and backoff.
+
+    ``open()`` raises :class:`BusError` (a user error such as no such interface);
+    after that, faults never raise: the bus goes down and is reopened every
+    ``min_s``, doubling up to ``max_s`` between attempts.
+    """
+
+    def __init__(
+        self,
+        settings: BusSettings,
+        input_ids: Iterable[int],
+        clock: Clock,
+        min_s: float = 0.1,
+        max_s: float = 1.0,
+        factory: BusFactory = default_factory,
+    ) -> None:
+        self.settings = settings
+        self.filters = receive_filters(input_ids)
+        self.clock = clock
+        self.min_s = min_s
+        self.max_s = max_s
+        self.factory = factory
+        self.bus: can.BusABC | None = None
+        self.healthy = False  # a frame went through since the last (re)open
+        self.backoff = min_s
+        self.retry_at = 0.0
+        self.faults = {fault: 0 for fault in Fault}
+        self.reopens = 0
+        self.down_since: float | None = None
+        self.last_fault: str = ""
+
+    @property
+    def name(self) -> str:
+        return f"{self.settings.interface}:{self.settings.channel}"
+
+    @property
+    def up(self) -> bool:
+        return self.bus is not None
+
+    def open(self) -> None:
+        """The first open: a failure here is the user's (no such interface, ...)."""
+        try:
+            self.bus = self.factory(self.settings, self.filters)
+        except (OSError, can.CanError, ValueError, ImportError) as exc:
+            raise BusError(f"cannot open CAN bus {self.name}: {_reason(exc)}") from exc
+        log.info("CAN bus %s open, receiving IDs %s", self.name,
+                 " ".join(f"0x{f['can_id']:03X}" for f in self.filters) or "none")
+
+    def set_input_ids(self, ids: Iterable[int]) -> None:
+        self.filters = receive_filters(ids)
+        if self.bus is not None:
+            self.bus.set_filters(self.filters)
+
+    def recv(self, deadline: float) -> can.Message | None:
+        """A frame received before ``deadline`` (monotonic), or None.
+
+        While the bus is down this sleeps until the deadline or the next reopen
+        attempt, whichever is first, and tries to reopen.
+        """
+        if self.bus is None:
+            now = self.clock.monotonic()
+            if now >= self.retry_at:
+                self._reopen(now)
+            if self.bus is None:
+                self.clock.sleep_until(min(deadline, self.retry_at))
+                return None
+        timeout = max(0.0, deadline - self.clock.monotonic())
+        try:
+            msg = self.bus.recv(timeout)
+        except (can.CanError, OSError) as exc:
+            self._fault(exc, sending=False)
+            return None
+        if msg is not None and not self.healthy:
+            self._mark_healthy()
+        return msg
+
+    def send(self, msg: can.Message) -> SendResult:
+        """Send without blocking; faults become results, others are raised."""
+        if self.bus is None:
+            return SendResult.DOWN
+        try:
+            self.bus.send(msg, timeout=0.0)
+        except (can.CanError, OSError) as exc:
+            return self._fault(exc, sending=True)
+        if not self.healthy:
+            self._mark_healthy()
+        return SendResult.SENT
+
+    def _mark_healthy(self) -> None:
+        self.healthy = True
+        self.backoff = self.min_s
+        if self.down_since is not None:
+            log.info("CAN bus %s is back after %.1f s", self.name, self.clock.monotonic() - self.down_since)
+            self.down_since = None
+
+    def _fault(self, exc: BaseException, sending: bool) -> SendResult:
+        fault = classify(exc, sending)
+        self.faults[fault] += 1
+        if fault is Fault.TX_FULL:
+            return SendResult.DROPPED
+        if fault is Fault.OTHER:
+            raise exc
+        self._go_down(f"{fault.value} ({_reason(exc)})")
+        return SendResult.DOWN
+
+    def _go_down(self, why: str) -> None:
+        now = self.clock.monotonic()
+        if self.down_since is None:
+            self.down_since = now
+            log.warning("CAN bus %s: %s; retrying in the background", self.name, why)
+        else:
+            log.debug("CAN bus %s still failing: %s", self.name, why)
+        self.last_fault = why
+        self._shutdown()
+        if self.healthy:
+            self.backoff = self.min_s
+        self.retry_at = now + self.backoff
+        self.backoff = min(self.max_s, self.backoff * 2)
+        self.healthy = False
+
+    def _reopen(self, now: float) -> None:
+        try:
+            self.bus = self.factory(self.settings, self.filters)
+        except (OSError, can.CanError, ValueError) as exc:
+            self.last_fault = _reason(exc)
+            log.debug("CAN bus %s: reopen failed: %s", self.name, self.last_fault)
+            self.retry_at = now + self.backoff
+            self.backoff = min(self.max_s, self.backoff * 2)
+            return
+        self.reopens += 1
+        log.debug("CAN bus %s reopened", self.name)
+
+    def _shutdown(self) -> None:
+        bus, self.bus = self.bus, None
+        if bus is not None:
+            try:
+                bus.shutdown()
+            except (can.CanError, OSError) as exc:
+                log.debug("CAN bus %s: error while closing: %s", self.name, exc)
+
+    def close(self) -> None:
+        self._shutdown()
+
+
+def _reason(exc: BaseException) -> str:
+    if isinstance(exc, OSError) and exc.strerror:
+        return exc.strerror
+    return str(exc) or type(exc).__name__

@@ -1,0 +1,78 @@
+"""Clocks for the live loop: the real one and the protocol tests replace.
+
+The loop schedules on the monotonic clock. Frames carry kernel receive timestamps,
+which SocketCAN (and python-can's virtual bus) take from the wall clock
+(CLOCK_REALTIME). :class:`TimeBase` maps those timestamps into the monotonic time
+base, so the pipeline sees one clock that never steps, even when NTP or an
+operator steps the wall clock.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Protocol
+
+
+class Clock(Protocol):
+    """What the live loop needs of time. Tests inject a fake one."""
+
+    def monotonic(self) -> float:
+        """Seconds on a clock that never steps (the scheduling time base)."""
+
+    def wall(self) -> float:
+        """Seconds since the epoch (the time base of kernel frame timestamps)."""
+
+    def sleep_until(self, deadline: float) -> None:
+        """Block until ``monotonic() >= deadline`` (returns at once if it already is)."""
+
+
+class SystemClock:
+    """The real clocks: ``time.monotonic`` and ``time.time``."""
+
+    def monotonic(self) -> float:
+        return time.monotonic()
+
+    def wall(self) -> float:
+        return time.time()
+
+    def sleep_until(self, deadline: float) -> None:
+        delay = deadline - time.monotonic()
+        if delay > 0:
+            time.sleep(delay)
+
+
+class TimeBase:
+    """Maps frame timestamps (wall-clock base) onto the monotonic clock.
+
+    The offset wall - monotonic is re-sampled on every :meth:`update`, so NTP slewing
+    and wall-clock steps are followed at once; differences between frames stamped in
+    the same batch are kept exactly (the estimators' dt). A frame whose mapped time
+    is in the future or older than ``max_age_s`` (a step between the kernel stamping
+    it and the loop reading it, or an interface whose timestamps are not in the
+    wall-clock base) gets the receive time instead and is counted in ``fixups``.
+    """
+
+    def __init__(self, clock: Clock, max_age_s: float = 1.0, future_s: float = 0.002) -> None:
+        self._clock = clock
+        self._max_age = max_age_s
+        self._future = future_s
+        self.offset = 0.0
+        self.now = 0.0
+        self.fixups = 0
+        self.update()
+
+    def update(self) -> float:
+        """Sample the clocks; returns the monotonic now."""
+        mono = self._clock.monotonic()
+        self.offset = self._clock.wall() - mono
+        self.now = mono
+        return mono
+
+    def to_monotonic(self, stamp: float) -> float:
+        """A frame timestamp (wall-clock base) in the monotonic base."""
+        mapped = stamp - self.offset
+        now = self.now
+        if mapped > now + self._future or mapped < now - self._max_age:
+            self.fixups += 1
+            return now
+        return mapped

@@ -1,0 +1,251 @@
+"""The live loop: bus in, pipeline, fixed-rate outputs, systemd integration.
+
+One thread. Each turn either runs the due tick (and sends its frames) or waits for
+a frame until the next deadline. Frames' kernel timestamps are mapped into the
+monotonic time base the scheduler uses (:class:`~tiltcan.live.clock.TimeBase`), so
+the pipeline sees one clock. Bus faults are the :class:`BusManager`'s; anything
+unexpected is logged (rate-limited), counted, and survived, unless every turn has
+failed for ``daemon.fatal_after_s``, when :meth:`Daemon.run` returns 1.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import signal
+import threading
+from typing import Any, Callable
+
+import can
+
+from tiltcan.config import Settings
+from tiltcan.errors import FrameError, TiltcanError
+from tiltcan.live.busio import BusFactory, BusManager, SendResult, default_factory, error_classes
+from tiltcan.live.clock import Clock, SystemClock, TimeBase
+from tiltcan.live.logsetup import RateLimiter, set_level
+from tiltcan.live.notify import Notifier
+from tiltcan.live.scheduler import Scheduler
+from tiltcan.live.status import LiveCounters, status_line
+
+log = logging.getLogger(__name__)
+
+ERROR_PAUSE_S = 0.005  # after an unexpected error, so a failing turn cannot spin
+
+
+class Daemon:
+    """``tiltcan run`` without the command line: build it, then :meth:`run`.
+
+    ``reload`` loads fresh settings for SIGHUP (raising :class:`TiltcanError` when
+    they are invalid). ``pipeline``, ``clock``, ``bus_factory`` and ``notifier`` are
+    injectable for tests.
+    """
+
+    def __init__(
+        self,
+        settings: Settings,
+        reload: Callable[[], Settings] | None = None,
+        *,
+        pipeline: Any = None,
+        clock: Clock | None = None,
+        bus_factory: BusFactory = default_factory,
+        notifier: Notifier | None = None,
+    ) -> None:
+        if pipeline is None:
+            from tiltcan.pipeline import Pipeline
+
+            pipeline = Pipeline(settings)
+        self.settings = settings
+        self._reload_fn = reload
+        self.pipeline = pipeline
+        self.clock = clock or SystemClock()
+        self.notifier = notifier or Notifier()
+        self.timebase = TimeBase(self.clock)
+        d = settings.daemon
+        self.input_ids = frozenset(pipeline.input_ids)
+        self.bus = BusManager(settings.bus, self.input_ids, self.clock, d.reconnect_min_s, d.reconnect_max_s, bus_factory)
+        self.scheduler = Scheduler(pipeline, self.clock, d.overrun_ms / 1000.0)
+        self.counters = LiveCounters()
+        self._limiter = RateLimiter(d.error_log_interval_s, self.clock.monotonic)
+        self._stop = threading.Event()
+        self._reload = threading.Event()
+        self.exit_reason = ""
+        self.ready = threading.Event()  # set once READY=1 would be sent (tests wait on it)
+
+    # -- control (signal handlers and tests) --------------------------------------
+    def request_stop(self) -> None:
+        self._stop.set()
+
+    def request_reload(self) -> None:
+        self._reload.set()
+
+    def install_signal_handlers(self) -> Callable[[], None]:
+        """SIGTERM/SIGINT stop, SIGHUP reloads; returns a function restoring the old ones."""
+        old = {}
+
+        def stop(signum: int, frame: object) -> None:
+            self._stop.set()
+
+        def hup(signum: int, frame: object) -> None:
+            self._reload.set()
+
+        for sig, handler in ((signal.SIGTERM, stop), (signal.SIGINT, stop), (signal.SIGHUP, hup)):
+            old[sig] = signal.signal(sig, handler)
+
+        def restore() -> None:
+            for sig, handler in old.items():
+                signal.signal(sig, handler)
+
+        return restore
+
+    # -- the loop -----------------------------------------------------------------
+    def run(self) -> int:
+        """Open the bus (raises BusError if it cannot), loop until stopped.
+
+        Returns 0 after SIGTERM/SIGINT or :meth:`request_stop`, 1 after a persistent failure.
+        """
+        self.bus.open()
+        clock = self.clock
+        now = clock.monotonic()
+        self._next_status = now
+        self._next_watchdog = now
+        last_clean = now
+        code = 0
+        try:
+            while not self._stop.is_set():
+                try:
+                    self._turn()
+                    now = clock.monotonic()
+                    last_clean = now
+                except Exception as exc:  # the loop must survive anything; logged and counted
+                    now = clock.monotonic()
+                    self._unexpected(exc)
+                    if now - last_clean >= self.settings.daemon.fatal_after_s:
+                        self.exit_reason = f"every loop turn failed for {now - last_clean:.1f} s, last: {exc!r}"
+                        log.error("giving up: %s", self.exit_reason)
+                        code = 1
+                        break
+                    clock.sleep_until(now + ERROR_PAUSE_S)
+                if not self.ready.is_set() and self.scheduler.started:
+                    self.notifier.ready(status_line(self))
+                    self.ready.set()
+                    log.info("running: outputs every tick, status %s", _status_name(self.pipeline))
+                if self._reload.is_set():
+                    self._reload.clear()
+                    self.reload()
+                self._housekeeping(now)
+        finally:
+            self.notifier.stopping(self.exit_reason or "stopping")
+            self.bus.close()
+            self.notifier.close()
+        if code == 0:
+            log.info("stopped")
+        return code
+
+    def _turn(self) -> None:
+        out = self.scheduler.step(self._wait)
+        if out:
+            self._send(out)
+
+    def _wait(self, deadline: float) -> None:
+        msg = self.bus.recv(deadline)
+        if msg is not None:
+            self.timebase.update()
+            self._handle(msg)
+
+    def _handle(self, msg: can.Message) -> None:
+        c = self.counters
+        if msg.is_error_frame:
+            c.error_frames += 1
+            for name in error_classes(msg):
+                c.error_classes[name] = c.error_classes.get(name, 0) + 1
+            self.pipeline.note_bus_error(msg)
+            return
+        if msg.arbitration_id not in self.input_ids or msg.is_extended_id:
+            c.ignored += 1
+            return
+        c.rx += 1
+        msg.timestamp = self.timebase.to_monotonic(msg.timestamp)
+        try:
+            self.pipeline.feed(msg)
+        except FrameError:
+            c.bad_frames += 1  # the pipeline counts these itself; never fatal
+
+    def _send(self, frames: list[can.Message]) -> None:
+        c = self.counters
+        for msg in frames:
+            result = self.bus.send(msg)
+            if result is SendResult.SENT:
+                c.tx += 1
+            elif result is SendResult.DROPPED:
+                c.tx_dropped += 1
+                self.pipeline.note_tx_dropped()
+            else:
+                c.tx_down += 1
+
+    def _unexpected(self, exc: Exception) -> None:
+        self.counters.loop_errors += 1
+        key = type(exc).__name__
+        held = self._limiter.allow(key)
+        if held is not None:
+            more = f" ({held} more since the last report)" if held else ""
+            log.error("unexpected error in the loop, carrying on: %r%s", exc, more, exc_info=log.isEnabledFor(logging.DEBUG))
+
+    def _housekeeping(self, now: float) -> None:
+        n = self.notifier
+        if n.watchdog_s is not None and now >= self._next_watchdog:
+            n.watchdog()
+            self._next_watchdog = now + n.watchdog_s
+        if now >= self._next_status:
+            self._next_status = now + self.settings.daemon.status_interval_s
+            self.counters.roll(now)
+            if n.enabled:
+                n.status(status_line(self))
+            self.scheduler.take_stats()
+
+    # -- SIGHUP -------------------------------------------------------------------
+    def reload(self) -> bool:
+        """Reload settings without closing the bus; keeps the old ones if invalid."""
+        if self._reload_fn is None:
+            log.warning("reload requested but no configuration source; ignored")
+            return False
+        self.notifier.reloading()
+        try:
+            new = self._reload_fn()
+            if new.bus != self.settings.bus:
+                log.warning("reload: [bus] changes (%s) need a restart; keeping %s:%s",
+                            _bus_diff(self.settings.bus, new.bus), self.settings.bus.interface, self.settings.bus.channel)
+                new = dataclasses.replace(new, bus=self.settings.bus)
+            self.pipeline.reload(new)
+        except TiltcanError as exc:
+            self.counters.reload_failures += 1
+            log.error("reload failed, keeping the running configuration: %s", exc)
+            self.notifier.ready(status_line(self))
+            return False
+        self.settings = new
+        d = new.daemon
+        set_level(d.log_level)
+        self.bus.min_s, self.bus.max_s = d.reconnect_min_s, d.reconnect_max_s
+        self.scheduler.late_s = d.overrun_ms / 1000.0
+        self._limiter.interval_s = d.error_log_interval_s
+        ids = frozenset(self.pipeline.input_ids)
+        if ids != self.input_ids:
+            self.input_ids = ids
+            self.bus.set_input_ids(ids)
+        self.counters.reloads += 1
+        log.info("reloaded configuration")
+        self.notifier.ready(status_line(self))
+        return True
+
+
+def _bus_diff(old: Any, new: Any) -> str:
+    parts = []
+    for f in dataclasses.fields(old):
+        a, b = getattr(old, f.name), getattr(new, f.name)
+        if a != b:
+            parts.append(f"{f.name} {a!r} -> {b!r}")
+    return ", ".join(parts)
+
+
+def _status_name(pipeline: Any) -> str:
+    status = getattr(pipeline, "status", None)
+    return getattr(status, "name", str(status))

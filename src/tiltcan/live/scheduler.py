@@ -1,0 +1,98 @@
+"""Fixed-rate scheduling on absolute deadlines.
+
+The pipeline owns the per-message output schedule (``next_due()`` / ``tick(now)``);
+the scheduler decides, on the monotonic clock, whether the earliest deadline has
+come, runs the tick, and counts late ticks. It never sleeps a period: it waits until
+an absolute deadline, so lateness in one tick never shifts the ones after it, and a
+tick that runs late by several periods sends each message once (the pipeline's
+contract), so nothing is bunched.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Callable, Protocol
+
+import can
+
+from tiltcan.live.clock import Clock
+
+
+class Schedule(Protocol):
+    """What the scheduler drives; :class:`tiltcan.pipeline.Pipeline` satisfies it."""
+
+    def next_due(self) -> float: ...
+
+    def tick(self, now: float) -> list[can.Message]: ...
+
+    def note_overrun(self) -> None: ...
+
+
+@dataclass
+class TickStats:
+    """Tick timing since the last :meth:`Scheduler.take_stats` (for STATUS= and logs)."""
+
+    ticks: int = 0
+    overruns: int = 0
+    max_late_s: float = 0.0
+
+
+class Scheduler:
+    """Runs ``schedule.tick`` at its absolute deadlines on ``clock``.
+
+    ``late_s``: a tick that starts more than this after its deadline is an overrun
+    (``schedule.note_overrun()``, shown as ``DiagLoopOverrun``). The first tick
+    anchors the schedule and is never counted late.
+    """
+
+    def __init__(self, schedule: Schedule, clock: Clock, late_s: float) -> None:
+        self.schedule = schedule
+        self.clock = clock
+        self.late_s = late_s
+        self.started = False
+        self.total_ticks = 0
+        self.total_overruns = 0
+        self._stats = TickStats()
+
+    def next_deadline(self) -> float:
+        """The monotonic time of the next tick (now, before the first one)."""
+        if not self.started:
+            return -math.inf
+        due = self.schedule.next_due()
+        return due if math.isfinite(due) else -math.inf
+
+    def poll(self, now: float) -> list[can.Message] | None:
+        """Tick if the deadline has come at ``now``: the frames to send, else None."""
+        due = self.next_deadline()
+        if now < due:
+            return None
+        out = self.schedule.tick(now)
+        late = now - due if self.started else 0.0
+        self.started = True
+        self.total_ticks += 1
+        stats = self._stats
+        stats.ticks += 1
+        if late > stats.max_late_s:
+            stats.max_late_s = late
+        if late > self.late_s:
+            self.schedule.note_overrun()
+            self.total_overruns += 1
+            stats.overruns += 1
+        return out
+
+    def step(self, wait: Callable[[float], None]) -> list[can.Message]:
+        """One turn: tick if due, else ``wait(deadline)`` (which may return early,
+        e.g. when a frame arrives). Returns the frames the tick produced (maybe none).
+        """
+        now = self.clock.monotonic()
+        out = self.poll(now)
+        if out is not None:
+            return out
+        wait(self.next_deadline())
+        return []
+
+    def take_stats(self) -> TickStats:
+        """The stats since the last call, and reset them."""
+        stats, self._stats = self._stats, TickStats()
+        return stats
