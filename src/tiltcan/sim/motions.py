@@ -171,7 +171,7 @@ def rider_lean(
     seed: int = 0,
     peak_deg: float = 40.0,
     band_hz: tuple[float, float] = (0.03, 0.6),
-    components: int = 24,
+    components: int = 12,
 ) -> SumOfSines:
     """Band-limited random "rider lean": a seeded sum of sines scaled so max |theta| = peak_deg.
 

@@ -10,7 +10,8 @@ The acceleration is the sum of
 
 with amplitudes in m/s^2. Lateral components are the vertical ones times
 ``lateral_ratio`` with independent phases. Generated on a fine uniform grid and
-linearly interpolated, which is accurate to ~0.2 % up to 150 Hz at 8 kHz.
+linearly interpolated: the 4 kHz grid holds the integrator's half-steps exactly,
+and elsewhere is accurate to ~0.7 % at 150 Hz.
 """
 
 from __future__ import annotations
@@ -19,13 +20,14 @@ import math
 from dataclasses import dataclass, fields, replace
 
 import numpy as np
+import scipy.fft
 from numpy.typing import ArrayLike, NDArray
 
 from tiltcan.errors import SimulationError
 
 Array = NDArray[np.float64]
 
-GRID_RATE_HZ = 8000.0
+GRID_RATE_HZ = 4000.0
 
 
 @dataclass(frozen=True)
@@ -59,7 +61,7 @@ class VibrationProfile:
                 f"got {self.broadband_lo!r}..{self.broadband_hi!r}"
             )
         if self.fire_hz * len(self.harmonics) > GRID_RATE_HZ / 4:
-            raise SimulationError("vibration: highest harmonic above the model's 2 kHz limit")
+            raise SimulationError(f"vibration: highest harmonic above the model's {GRID_RATE_HZ / 4:g} Hz limit")
         return self
 
 
@@ -138,10 +140,11 @@ class BaseVibration:
 def _band_noise(n: int, dt: float, lo: float, hi: float, rms: float, rng: np.random.Generator) -> Array:
     if rms == 0.0 or n < 4:
         return np.zeros(n)
-    spectrum = np.fft.rfft(rng.standard_normal(n))
-    freqs = np.fft.rfftfreq(n, dt)
+    m = scipy.fft.next_fast_len(n, real=True)
+    spectrum = scipy.fft.rfft(rng.standard_normal(m))
+    freqs = scipy.fft.rfftfreq(m, dt)
     spectrum[(freqs < lo) | (freqs > hi)] = 0.0
-    noise = np.fft.irfft(spectrum, n)
+    noise = scipy.fft.irfft(spectrum, m)[:n]
     std = float(np.std(noise))
     return noise * (rms / std) if std > 0 else noise
 
@@ -164,7 +167,7 @@ def _harmonics(phase: Array, amplitudes: tuple[float, ...], rng: np.random.Gener
 
 
 def generate(profile: VibrationProfile, seconds: float, rng: np.random.Generator) -> BaseVibration:
-    """Sample the base acceleration for [0, seconds] (plus a margin) at 8 kHz."""
+    """Sample the base acceleration for [0, seconds] (plus a margin) at 4 kHz."""
     profile.validate()
     dt = 1.0 / GRID_RATE_HZ
     if profile.is_none:

@@ -1,0 +1,96 @@
+"""``tiltcan simulate``: write a simulated sensor log (any python-can format) and its truth."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from tiltcan.errors import TiltcanError
+
+EXIT_OK = 0
+EXIT_USAGE = 2
+_PROGRESS_SECONDS = 30.0  # show a progress bar for runs longer than this (simulated seconds)
+
+
+def add_subparser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:  # type: ignore[type-arg]
+    parser = subparsers.add_parser(
+        "simulate",
+        help="simulate the pendulum rig and write a CAN log plus a truth sidecar",
+        description=(
+            "Simulate the pendulum-on-a-tilting-body rig (docs/physics.md) and write its sensor "
+            "frames to a CAN log (format by extension: .log candump -L, .asc, .blf, .csv, .trc) "
+            "and the truth to OUT.truth.npz."
+        ),
+    )
+    parser.add_argument("-o", "--output", type=Path, metavar="OUT", help="log file to write (e.g. sim.log)")
+    parser.add_argument("--scenario", default="sigmoid", metavar="NAME", help="scenario (default: sigmoid; see --list)")
+    parser.add_argument("--seconds", type=float, metavar="S", help="duration, s (default: the scenario's)")
+    parser.add_argument(
+        "--vibration", metavar="LEVEL",
+        help="none, idle, ride, or custom [BASE:]key=value,... (default: the scenario's)",
+    )
+    parser.add_argument("--seed", type=int, default=0, metavar="N", help="random seed (default: 0)")
+    parser.add_argument("--rig", type=Path, metavar="FILE", help="rig TOML (see config/rig.toml)")
+    parser.add_argument("--channel", default="vcan0", help="interface name written into the log (default: vcan0)")
+    parser.add_argument("--no-truth", action="store_true", help="do not write OUT.truth.npz")
+    parser.add_argument("--list", action="store_true", help="list the scenarios and exit")
+    parser.add_argument("--quiet", action="store_true", help="no progress or summary")
+    parser.set_defaults(func=_do_simulate)
+    return parser
+
+
+def _list_scenarios() -> None:
+    from tiltcan.sim.scenarios import SCENARIOS
+
+    width = max(len(n) for n in SCENARIOS)
+    for name, sc in SCENARIOS.items():
+        print(f"{name:<{width}}  {sc.seconds:5.0f} s  vibration {sc.vibration:<5}  {sc.description}")
+
+
+def _do_simulate(args: argparse.Namespace) -> int:
+    if getattr(args, "list", False):
+        _list_scenarios()
+        return EXIT_OK
+    try:
+        return _run(args)
+    except TiltcanError as exc:
+        print(f"tiltcan simulate: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+
+
+def _run(args: argparse.Namespace) -> int:
+    from tiltcan.errors import SimulationError
+    from tiltcan.sim import load_rig, simulate
+    from tiltcan.sim.logwriter import write_log
+    from tiltcan.sim.scenarios import get_scenario
+
+    if args.output is None:
+        raise SimulationError("no output file: give -o OUT (e.g. -o sim.log)")
+    out = Path(args.output)
+    scenario = get_scenario(args.scenario)
+    rig = load_rig(args.rig) if args.rig is not None else None
+    seconds = scenario.seconds if args.seconds is None else args.seconds
+    if not out.parent.is_dir():
+        raise SimulationError(f"output directory {str(out.parent)!r} does not exist")
+    show = not args.quiet and seconds > _PROGRESS_SECONDS and sys.stderr.isatty()
+    if show:
+        from rich.progress import Progress
+
+        with Progress(transient=True) as bar:
+            sim_task = bar.add_task("simulating", total=1.0)
+            result = simulate(args.scenario, seconds, args.vibration, args.seed, rig,
+                              progress=lambda f: bar.update(sim_task, completed=f))
+            log_task = bar.add_task(f"writing {out.name}", total=1.0)
+            summary = write_log(result, out, channel=args.channel, truth=not args.no_truth,
+                                progress=lambda f: bar.update(log_task, completed=f))
+    else:
+        result = simulate(args.scenario, seconds, args.vibration, args.seed, rig)
+        summary = write_log(result, out, channel=args.channel, truth=not args.no_truth)
+    if not args.quiet:
+        corrupt = sum(summary.corrupted.values())
+        extra = f", {corrupt} corrupted" if corrupt else ""
+        truth = f" + {summary.truth}" if summary.truth else ""
+        print(f"{args.scenario}: {result.seconds:g} s, {summary.total} frames{extra} -> {out}{truth}",
+              file=sys.stderr)
+    return EXIT_OK
