@@ -27,12 +27,14 @@ class OutputSchedule:
         self.slots = [Slot(n, p, i * STAGGER_S) for i, (n, p) in enumerate(periods.items())]
         self.started: float | None = None
         self.skipped = 0
+        self._next = math.inf  # earliest due time, kept current by every change
 
     def start(self, t0: float) -> None:
         if self.started is None:
             self.started = t0
             for slot in self.slots:
                 slot.due = t0 + slot.offset
+            self._next = min(slot.due for slot in self.slots)
 
     def set_periods(self, periods: dict[str, float]) -> None:
         """New cycle times; the next due time of each message is kept."""
@@ -40,9 +42,7 @@ class OutputSchedule:
             slot.period = periods.get(slot.name, slot.period)
 
     def next_due(self) -> float:
-        if self.started is None:
-            return math.inf
-        return min(slot.due for slot in self.slots)
+        return self._next
 
     def take_due(self, now: float) -> list[tuple[float, str]]:
         """(due time, message) of every message due at or before ``now``, by time."""
@@ -56,4 +56,5 @@ class OutputSchedule:
                     self.skipped += missed
                     slot.due += missed * slot.period
         due.sort()
+        self._next = min(slot.due for slot in self.slots)
         return due

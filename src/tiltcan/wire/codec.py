@@ -10,7 +10,6 @@ from pathlib import Path
 import can
 import cantools
 from cantools.database import Message
-from cantools.database.namedsignalvalue import NamedSignalValue
 
 from tiltcan.errors import DatabaseError, FrameError
 from tiltcan.resources import dbc_path
@@ -32,7 +31,11 @@ class _SignalLimits:
     name: str
     minimum: float
     maximum: float
-    has_sna: bool
+    sna: float | None  # the physical value of the SNA raw value, if the signal has one
+
+    @property
+    def has_sna(self) -> bool:
+        return self.sna is not None
 
 
 def _e2e_names(message: Message) -> tuple[str | None, str | None]:
@@ -96,12 +99,18 @@ class Codec:
 
     @staticmethod
     def _signal_limits(message: Message) -> tuple[_SignalLimits, ...]:
+        def sna(s) -> float | None:
+            for raw, name in (s.choices or {}).items():
+                if str(name) == contract.SNA:
+                    return s.conversion.raw_to_scaled(raw, decode_choices=False)
+            return None
+
         return tuple(
             _SignalLimits(
                 s.name,
                 -math.inf if s.minimum is None else float(s.minimum),
                 math.inf if s.maximum is None else float(s.maximum),
-                bool(s.choices) and contract.SNA in {str(v) for v in s.choices.values()},
+                sna(s),
             )
             for s in message.signals
         )
@@ -120,8 +129,12 @@ class Codec:
 
     # -- inputs -----------------------------------------------------------------
 
-    def decode(self, msg: can.Message) -> Decoded:
-        """Decode one received frame; raises FrameError saying why it is unusable."""
+    def decode(self, msg: can.Message, check_values: bool = True) -> Decoded:
+        """Decode one received frame; raises FrameError saying why it is unusable.
+
+        With ``check_values`` (inputs), SNA and out-of-range values are errors; without
+        it (reading outputs back), an SNA value is returned as ``math.nan``.
+        """
         fid = msg.arbitration_id
         if msg.is_error_frame:
             raise FrameError("error frame", fid)
@@ -136,16 +149,17 @@ class Codec:
         if len(data) != message.length:
             raise FrameError(f"DLC {len(data)}, {message.name} has {message.length}", fid)
         try:
-            values = message.decode(data, decode_choices=True, scaling=True)
+            values = message.decode(data, decode_choices=False, scaling=True)
         except Exception as exc:  # cantools' decode errors have no common base
             raise FrameError(f"undecodable {message.name}: {exc}", fid) from exc
         for lim in self._checked[message.name]:
             v = values[lim.name]
-            if isinstance(v, NamedSignalValue):
-                if v.name == contract.SNA:
-                    raise FrameError(f"{lim.name} is {v.name}", fid)
-                values[lim.name] = v = v.value
-            if not lim.minimum <= v <= lim.maximum:
+            if v == lim.sna:
+                if check_values:
+                    raise FrameError(f"{lim.name} is {contract.SNA}", fid)
+                values[lim.name] = math.nan
+                continue
+            if check_values and not lim.minimum <= v <= lim.maximum:
                 raise FrameError(f"{lim.name}={v:g} outside [{lim.minimum:g}, {lim.maximum:g}]", fid)
         crc_name, counter_name = self._e2e[message.name]
         if crc_name is None:

@@ -1,0 +1,56 @@
+"""``tiltcan evaluate OUT --truth FILE | --inputs IN``: score output frames against a reference."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from rich.console import Console
+from rich.table import Table
+
+from tiltcan.evaluation import Score, decode_outputs, load_truth, pot_reference, score
+from tiltcan.logs import read_frames
+
+
+def add_subparser(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser(
+        "evaluate",
+        help="score tiltcan's output log against the true tilt",
+        description=(
+            "Decode tiltcan's output frames (E2E checked, SNA as gaps) and report each angle "
+            "signal's error against the simulator's truth sidecar or a rig's PotAngle."
+        ),
+    )
+    parser.add_argument("output", type=Path, metavar="OUT", help="log of tiltcan's output frames")
+    ref = parser.add_mutually_exclusive_group(required=True)
+    ref.add_argument("--truth", type=Path, metavar="FILE", help="truth sidecar written by 'tiltcan simulate' (*.truth.npz)")
+    ref.add_argument("--inputs", type=Path, metavar="IN", help="input log whose PotAngle is the reference")
+    parser.add_argument("--settle", type=float, default=1.0, metavar="S", help="seconds ignored at the start (default 1)")
+    parser.add_argument("--json", action="store_true", help="print the scores as JSON on stdout")
+    parser.set_defaults(func=_do_evaluate)
+
+
+def scores_table(scores: list[Score], title: str) -> Table:
+    table = Table(title=title, title_justify="left")
+    for col in ("signal", "RMS error, deg", "max |error|, deg", "mean error, deg", "coverage"):
+        table.add_column(col, justify="left" if col == "signal" else "right")
+    for s in scores:
+        table.add_row(s.signal, f"{s.rms:.3f}", f"{s.max_abs:.3f}", f"{s.mean:+.3f}", f"{100 * s.coverage:.0f} %")
+    return table
+
+
+def _do_evaluate(args: argparse.Namespace) -> int:
+    reference = load_truth(args.truth) if args.truth else pot_reference(read_frames(args.inputs))
+    series, bad = decode_outputs(read_frames(args.output))
+    scores = score(series, reference, settle_s=args.settle)
+    if args.json:
+        json.dump({"e2e_failures": bad, "scores": [s.__dict__ for s in scores]}, sys.stdout, indent=2)
+        print()
+    else:
+        console = Console()
+        console.print(scores_table(scores, f"{args.output}: error against {args.truth or args.inputs}"))
+        if bad:
+            console.print(f"[red]{bad} output frames failed E2E or could not be decoded[/red]")
+    return 0 if not bad else 1
