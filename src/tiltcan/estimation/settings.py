@@ -5,7 +5,7 @@ from dataclasses import dataclass, field
 from tiltcan.schema import setting
 
 ESTIMATORS = ("accel", "pendulum", "alg1", "alg2", "alg3", "kalman")
-MEASUREMENTS = ("accel", "pendulum", "alg1", "alg2", "alg3")
+MEASUREMENTS = ("accel", "pendulum", "alg1", "alg2", "alg3", "model")
 
 
 @dataclass(frozen=True)
@@ -14,12 +14,22 @@ class PendulumSettings:
 
     damping: float = setting(0.02, unit="s", min=0.0, max=10.0, doc="C / (m g l_p), viscous damping")
     inertia: float = setting(0.006, unit="s^2", min=0.0, max=10.0, doc="I_p / (m g l_p), inertia about P2")
+    lever: float = setting(
+        0.0, unit="s^2", min=0.0, max=10.0,
+        doc="l12 / g: height of the pendulum pivot P2 above the tilt axis P1 over g; the pivot's "
+            "tangential acceleration l12 theta_dd swings the pendulum (absent from eq. 18). "
+            "Used by the gyro-driven pendulum model only; 0 = eq. 18 as printed",
+    )
 
 
 @dataclass(frozen=True)
 class DifferentiatorSettings:
     window: int = setting(8, unit="samples", min=2, max=256, doc="w of eq. 22; window of the causal differentiators")
     prefilter_hz: float = setting(40.0, unit="Hz", min=0.0, max=1000.0, doc="low-pass before differentiating; 0 = off")
+    prefilter_order: int = setting(
+        2, unit="", min=1, max=4,
+        doc="number of cascaded first-order sections of the prefilter (each exact per actual dt)",
+    )
 
 
 @dataclass(frozen=True)
@@ -38,6 +48,15 @@ class KalmanSettings:
     gyro_noise: float = setting(0.05, unit="deg/s/sqrt(Hz)", min=0.0, exclusive_min=True, max=100.0, doc="gyro white-noise density")
     bias_walk: float = setting(0.002, unit="deg/s/sqrt(s)", min=0.0, max=10.0, doc="gyro bias random walk")
     measurement_noise: float = setting(0.5, unit="deg", min=0.0, exclusive_min=True, max=90.0, doc="measurement noise (1 sigma)")
+    initial_bias: float = setting(
+        2.0, unit="deg/s", min=0.0, exclusive_min=True, max=100.0,
+        doc="1-sigma uncertainty of the gyro bias at start (the bias starts at 0)",
+    )
+    update_hz: float = setting(
+        0.0, unit="Hz", min=0.0, max=10000.0,
+        doc="at most this many measurement updates per second (the gyro is integrated exactly "
+            "in between); 0 = update on every measurement sample",
+    )
 
 
 @dataclass(frozen=True)
@@ -51,6 +70,11 @@ class OutputFilterSettings:
 @dataclass(frozen=True)
 class EstimationSettings:
     primary: str = setting("kalman", choices=ESTIMATORS, doc="estimator sent as TiltAngle")
+    gap_s: float = setting(
+        0.05, unit="s", min=0.001, max=60.0,
+        doc="a sample later than this after the previous one of the same input restarts that "
+            "input's prefilter and differentiators (nothing is differentiated across a gap)",
+    )
     pendulum: PendulumSettings = field(default_factory=PendulumSettings)
     differentiator: DifferentiatorSettings = field(default_factory=DifferentiatorSettings)
     alg3: Alg3Settings = field(default_factory=Alg3Settings)

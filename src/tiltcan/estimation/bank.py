@@ -1,0 +1,237 @@
+"""All estimators behind one streaming object: :class:`EstimatorBank`.
+
+Feed it timestamped samples (s, deg, deg/s, m/s^2) with ``on_pendulum``,
+``on_gyro`` and ``on_accel``; read the latest values with ``estimates()``.
+Every input keeps its own clock: a sample whose time is not after the previous
+one of the same input is ignored, as is a non-finite value. Work per sample is
+O(1) (fixed windows).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from tiltcan.estimation.algorithms import accel_tilt, alg1, alg2, alg3
+from tiltcan.estimation.channels import GyroChannel, PendulumChannel
+from tiltcan.estimation.kalman import TiltKalman
+from tiltcan.estimation.output_filter import OutputFilter
+from tiltcan.estimation.pendulum_model import PendulumModel
+from tiltcan.estimation.settings import ESTIMATORS, MEASUREMENTS, EstimationSettings
+
+_NAN = math.nan
+_isfinite = math.isfinite
+_INF = math.inf
+INPUTS = frozenset({"pendulum", "gyro", "accel"})
+
+_MEASUREMENT_REQUIRES: dict[str, frozenset[str]] = {
+    "accel": frozenset({"accel"}),
+    "pendulum": frozenset({"pendulum"}),
+    "alg1": frozenset({"pendulum"}),
+    "alg2": frozenset({"pendulum", "gyro"}),
+    "alg3": frozenset({"pendulum", "gyro"}),
+    "model": frozenset({"pendulum", "gyro"}),
+}
+
+
+def requires(name: str, settings: EstimationSettings | None = None) -> frozenset[str]:
+    """Inputs the estimator ``name`` needs; the Kalman filter's depend on its measurement."""
+    if name == "kalman":
+        measurement = (settings or EstimationSettings()).kalman.measurement
+        return frozenset({"gyro"}) | _MEASUREMENT_REQUIRES[measurement]
+    if name in _MEASUREMENT_REQUIRES:
+        return _MEASUREMENT_REQUIRES[name]
+    raise KeyError(f"unknown estimator {name!r} (known: {', '.join(ESTIMATORS)}, model)")
+
+
+# For the default settings; use requires(name, settings) for the Kalman filter's actual needs.
+REQUIRES: dict[str, frozenset[str]] = {name: requires(name) for name in (*ESTIMATORS, "model")}
+
+# angle outputs, in the order the output filter holds them
+_ANGLES = ("accel", "pendulum", "alg1", "alg2", "alg3", "kalman", "model")
+
+
+@dataclass(frozen=True, slots=True)
+class Estimates:
+    """A snapshot of every estimate. Angles deg, rates deg/s; nan = not computable (yet)."""
+
+    accel: float = _NAN
+    pendulum: float = _NAN
+    alg1: float = _NAN
+    alg2: float = _NAN
+    alg3: float = _NAN
+    kalman: float = _NAN
+    model: float = _NAN  # gyro-driven pendulum model (not a TiltAlgorithms signal)
+    rate: float = _NAN  # gyro minus the Kalman bias estimate, deg/s
+    gyro_bias: float = _NAN  # deg/s
+    k: float = _NAN
+    l: float = _NAN
+    m: float = _NAN
+    n: float = _NAN
+    supervision_cost: float = _NAN  # deg/s; nan until live supervision exists
+    supervision_updates: int = 0
+
+    def value(self, name: str) -> float:
+        """The angle estimate called ``name`` (one of ESTIMATORS, or "model")."""
+        if name not in _ANGLES:
+            raise KeyError(f"unknown estimator {name!r} (known: {', '.join(ESTIMATORS)}, model)")
+        return getattr(self, name)
+
+
+class EstimatorBank:
+    """Every estimator of ``docs/estimators.md``, updated sample by sample."""
+
+    def __init__(self, settings: EstimationSettings) -> None:
+        self._settings = settings
+        self._asin_saturated = False
+        self._accel_t = -math.inf
+        self._accel = _NAN
+        self._alg = [_NAN, _NAN, _NAN]  # alg1, alg2, alg3
+        self._model = _NAN
+        self._build_channels(settings)
+        self._kalman = TiltKalman(settings.kalman)
+        self._pmodel = PendulumModel(settings.pendulum)
+        self._filter: OutputFilter | None = None
+        self._apply(settings)
+        self.supervision_updates = 0
+        self.supervision_cost = _NAN
+
+    # -- configuration ------------------------------------------------------------
+
+    def _build_channels(self, s: EstimationSettings) -> None:
+        self._pch = PendulumChannel(s.differentiator, s.gap_s)
+        self._gch = GyroChannel(s.differentiator, s.gap_s)
+
+    def _apply(self, s: EstimationSettings) -> None:
+        self._settings = s
+        self._gap = s.gap_s
+        self._damping = s.pendulum.damping
+        self._inertia = s.pendulum.inertia
+        a3 = s.alg3
+        self.set_alg3_params(a3.k, a3.l, a3.m, a3.n)
+        self._measurement = s.kalman.measurement
+        if s.kalman.measurement not in MEASUREMENTS:
+            raise ValueError(f"unknown Kalman measurement {s.kalman.measurement!r}")
+        self._kalman.configure(s.kalman)
+        self._pmodel.configure(s.pendulum)
+        of = s.output_filter
+        if not of.enabled:
+            self._filter = None
+        elif self._filter is None or self._filter.settings != of:
+            self._filter = OutputFilter(of, len(_ANGLES))
+
+    @property
+    def settings(self) -> EstimationSettings:
+        return self._settings
+
+    def reload(self, settings: EstimationSettings) -> None:
+        """New parameters. Filter state (Kalman angle and bias, pendulum model) is kept;
+        the differentiators restart only if their window, prefilter or gap changed."""
+        old = self._settings
+        if settings.differentiator != old.differentiator or settings.gap_s != old.gap_s:
+            self._build_channels(settings)
+        self._apply(settings)
+
+    def set_alg3_params(self, k: float, l: float, m: float, n: float) -> None:
+        """Swap Algorithm 3's K, L, M, N at run time (for live supervision, eq. 29)."""
+        self._k, self._l, self._m, self._n = float(k), float(l), float(m), float(n)
+
+    # -- inputs -------------------------------------------------------------------
+
+    def _held(self) -> list[float]:
+        a = self._alg
+        return [self._accel, self._pch.phi, a[0], a[1], a[2], self._kalman.angle, self._model]
+
+    def on_pendulum(self, t: float, phi_deg: float) -> None:
+        pch = self._pch
+        if not (_isfinite(phi_deg) and pch.t < t < _INF):
+            return
+        if self._filter is not None:
+            self._filter.advance(t, self._held())
+        pch.push(t, phi_deg)
+        alg = self._alg
+        phi_d, phi_dd = pch.phi_d, pch.phi_dd
+        if phi_dd == phi_dd:  # the window is full
+            alg[0], c1 = alg1(phi_deg, phi_d, phi_dd, self._damping, self._inertia)
+        else:
+            alg[0], c1 = _NAN, False
+        gch = self._gch
+        if t - gch.t <= self._gap:  # the gyro is alive
+            g_d = gch.g_d
+            if phi_dd == phi_dd and g_d == g_d:
+                alg[1], c2 = alg2(phi_deg, phi_d, phi_dd, g_d, self._damping, self._inertia)
+                rate = gch.g - self._kalman.bias_or_zero
+                alg[2], c3 = alg3(phi_deg, phi_d, phi_dd, g_d, rate, self._k, self._l, self._m, self._n)
+                if c2 or c3:
+                    self._asin_saturated = True
+            else:
+                alg[1] = alg[2] = _NAN
+            psi = self._pmodel.psi_deg
+            self._model = phi_deg + psi
+        else:
+            alg[1] = alg[2] = self._model = _NAN
+        if c1:
+            self._asin_saturated = True
+        m = self._measurement
+        if m == "model":
+            self._kalman.on_measurement(t, self._model)
+        elif m == "alg2":
+            self._kalman.on_measurement(t, alg[1])
+        elif m == "pendulum":
+            self._kalman.on_measurement(t, phi_deg)
+        elif m == "alg1":
+            self._kalman.on_measurement(t, alg[0])
+        elif m == "alg3":
+            self._kalman.on_measurement(t, alg[2])
+
+    def on_gyro(self, t: float, rate_dps: float) -> None:
+        gch = self._gch
+        if not (_isfinite(rate_dps) and gch.t < t < _INF):
+            return
+        if self._filter is not None:
+            self._filter.advance(t, self._held())
+        gch.push(t, rate_dps)
+        kalman = self._kalman
+        kalman.on_gyro(t, rate_dps, gch.gap)
+        self._pmodel.step(t, rate_dps - kalman.bias_or_zero, gch.gap)
+
+    def on_accel(self, t: float, ax: float, ay: float) -> None:
+        if not (self._accel_t < t < _INF and _isfinite(ax) and _isfinite(ay)):
+            return
+        if self._filter is not None:
+            self._filter.advance(t, self._held())
+        self._accel_t = t
+        self._accel = theta = accel_tilt(ax, ay)  # eq. 1
+        if self._measurement == "accel":
+            self._kalman.on_measurement(t, theta)
+
+    # -- outputs ------------------------------------------------------------------
+
+    def take_asin_saturated(self) -> bool:
+        """True if any asin argument was clipped since the last call; clears the flag."""
+        flag = self._asin_saturated
+        self._asin_saturated = False
+        return flag
+
+    def estimates(self) -> Estimates:
+        kalman = self._kalman
+        g = self._gch.g
+        bias = kalman.bias
+        angles = self._filter.out if self._filter is not None else self._held()
+        return Estimates(
+            accel=angles[0],
+            pendulum=angles[1],
+            alg1=angles[2],
+            alg2=angles[3],
+            alg3=angles[4],
+            kalman=angles[5],
+            model=angles[6],
+            rate=g - (bias if bias == bias else 0.0),
+            gyro_bias=bias,
+            k=self._k,
+            l=self._l,
+            m=self._m,
+            n=self._n,
+            supervision_cost=self.supervision_cost,
+            supervision_updates=self.supervision_updates,
+        )
