@@ -50,6 +50,8 @@ class Daemon:
         bus_factory: BusFactory = default_factory,
         notifier: Notifier | None = None,
     ) -> None:
+        self.notifier = notifier or Notifier()
+        self.notifier.watchdog()  # start-up (imports, the DBC) may take a while on small CPUs
         if pipeline is None:
             from tiltcan.pipeline import Pipeline
 
@@ -58,7 +60,6 @@ class Daemon:
         self._reload_fn = reload
         self.pipeline = pipeline
         self.clock = clock or SystemClock()
-        self.notifier = notifier or Notifier()
         self.timebase = TimeBase(self.clock)
         d = settings.daemon
         self.input_ids = frozenset(pipeline.input_ids)
@@ -150,7 +151,10 @@ class Daemon:
         msg = self.bus.recv(deadline)
         if msg is not None:
             self.timebase.update()
-            self._handle(msg)
+            try:
+                self._handle(msg)
+            except Exception as exc:  # one bad frame must not cost the turn; logged and counted
+                self._unexpected(exc, "handling a frame")
 
     def _handle(self, msg: can.Message) -> None:
         c = self.counters
@@ -182,13 +186,14 @@ class Daemon:
             else:
                 c.tx_down += 1
 
-    def _unexpected(self, exc: Exception) -> None:
+    def _unexpected(self, exc: Exception, where: str = "in the loop") -> None:
         self.counters.loop_errors += 1
-        key = type(exc).__name__
+        key = f"{where}:{type(exc).__name__}"
         held = self._limiter.allow(key)
         if held is not None:
             more = f" ({held} more since the last report)" if held else ""
-            log.error("unexpected error in the loop, carrying on: %r%s", exc, more, exc_info=log.isEnabledFor(logging.DEBUG))
+            log.error("unexpected error %s, carrying on: %r%s", where, exc, more,
+                      exc_info=log.isEnabledFor(logging.DEBUG))
 
     def _housekeeping(self, now: float) -> None:
         n = self.notifier

@@ -1,0 +1,88 @@
+"""The scheduler on a fake clock: absolute deadlines, no drift, no bunching."""
+
+from __future__ import annotations
+
+import random
+
+import pytest
+
+from tests.live.fakes import FakeClock, FakePipeline
+from tiltcan.live.clock import TimeBase
+from tiltcan.live.scheduler import Scheduler
+
+
+def _run(sched: Scheduler, clock: FakeClock, until: float, jitter) -> list:
+    sent = []
+
+    def wait(deadline: float) -> None:
+        clock.advance_to(deadline + jitter())
+
+    while clock.t < until:
+        for msg in sched.step(wait):
+            sent.append((clock.t, msg))
+    return sent
+
+
+def test_first_tick_runs_at_once_and_anchors_the_schedule() -> None:
+    clock, p = FakeClock(5.0), FakePipeline()
+    sched = Scheduler(p, clock, late_s=0.005)
+    out = sched.step(lambda d: pytest.fail("waited before the first tick"))
+    assert {m.arbitration_id for m in out} == {0x200, 0x220}
+    assert sched.next_deadline() == pytest.approx(5.010)
+
+
+def test_no_drift_over_100k_ticks_with_jitter() -> None:
+    clock, p = FakeClock(0.0), FakePipeline()
+    sched = Scheduler(p, clock, late_s=0.005)
+    rng = random.Random(1)
+    sent = _run(sched, clock, 1000.0, lambda: rng.uniform(0.0, 0.0008))
+    fast = [m.timestamp for _, m in sent if m.arbitration_id == 0x200]
+    # every cycle sent exactly once, stamped on the grid: no accumulated drift
+    assert len(fast) == pytest.approx(100_000, abs=1)
+    assert fast[-1] == pytest.approx(0.010 * (len(fast) - 1), abs=1e-6)
+    assert sched.total_overruns == 0
+
+
+def test_late_tick_is_counted_and_not_bunched() -> None:
+    clock, p = FakeClock(0.0), FakePipeline()
+    sched = Scheduler(p, clock, late_s=0.005)
+    sched.step(lambda d: None)
+    stall = iter([0.0] * 10 + [0.047] + [0.0] * 100)  # one wait overshoots by 47 ms
+    sent = _run(sched, clock, 0.5, lambda: next(stall))
+    assert sched.total_overruns == 1
+    assert p.counters.overruns == 1
+    fast = [(t, m.timestamp) for t, m in sent if m.arbitration_id == 0x200]
+    # after the stall: one frame, then back on the original grid (no catch-up burst)
+    times = [t for t, _ in fast]
+    gaps = [b - a for a, b in zip(times, times[1:])]
+    assert len(set(times)) == len(times)  # never two of one message at once
+    assert 0.040 < max(gaps) < 0.060
+    after = times[gaps.index(max(gaps)) + 2:]
+    assert after and all(abs(t / 0.010 - round(t / 0.010)) < 1e-6 for t in after)  # back on the grid
+    stamps = [ts for _, ts in fast]
+    assert all(abs(ts / 0.010 - round(ts / 0.010)) < 1e-6 for ts in stamps)
+
+
+def test_small_lateness_is_not_an_overrun() -> None:
+    clock, p = FakeClock(0.0), FakePipeline()
+    sched = Scheduler(p, clock, late_s=0.005)
+    _run(sched, clock, 1.0, lambda: 0.004)
+    assert sched.total_overruns == 0
+    assert sched.take_stats().max_late_s == pytest.approx(0.004)
+
+
+def test_timebase_maps_wall_stamps_and_survives_steps() -> None:
+    clock = FakeClock(10.0)
+    tb = TimeBase(clock)
+    assert tb.to_monotonic(clock.wall() - 0.003) == pytest.approx(9.997)
+    clock.wall_offset += 3600.0  # wall clock stepped forward an hour
+    clock.advance_to(10.5)
+    tb.update()
+    assert tb.to_monotonic(clock.wall() - 0.001) == pytest.approx(10.499)
+    # a frame stamped before the step but read after it: receive time, counted
+    assert tb.to_monotonic(10.4 + clock.wall_offset - 3600.0) == pytest.approx(10.5)
+    assert tb.fixups == 1
+    clock.wall_offset -= 7200.0  # and back
+    tb.update()
+    assert tb.to_monotonic(clock.wall()) == pytest.approx(10.5)
+    assert tb.fixups == 1
