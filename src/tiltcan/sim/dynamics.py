@@ -120,6 +120,7 @@ def integrate(
     gy_l = ((rig.gravity + ay) * k_grav).tolist()
     ax_l = (ax * k_grav).tolist()
     thd_l = theta_dot.tolist()
+    th_l = theta.tolist()
     c_i = rig.damping / rig.inertia
     dv_friction = rig.coulomb * step / rig.inertia
 
@@ -146,6 +147,7 @@ def integrate(
             w3 = w + h * a3
             pp = p + h * w2
             a4 = -g2 * sin(pp) - x2 * cos(pp) - c_i * (w3 - r2)
+            p_old = p
             p += h6 * (w + 2.0 * wp + 2.0 * w2 + w3)
             w += h6 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
             if dv_friction:
@@ -155,7 +157,11 @@ def integrate(
                 elif rel < -dv_friction:
                     w += dv_friction
                 else:
-                    w = r2  # stick: the pendulum moves with the body
+                    # stick: the friction impulse can stop the relative motion, so the
+                    # pendulum turns with the body for this step (phi held); the position
+                    # error of this split is below coulomb h^2 / I_p
+                    w = r2
+                    p = p_old + (th_l[j + 2] - th_l[j])
             psi[i + 1] = p
             omega[i + 1] = w
         done = stop
