@@ -87,6 +87,32 @@ def pack_payloads(codec: Codec, name: str, signals: dict[str, np.ndarray], count
     return words.astype("<u8").view(np.uint8).reshape(-1, 8)[:, : message.length].copy()
 
 
+def _crc8_table() -> np.ndarray:
+    table = np.zeros(256, dtype=np.uint8)
+    for byte in range(256):
+        crc = byte
+        for _ in range(8):
+            crc = ((crc << 1) ^ 0x1D) & 0xFF if crc & 0x80 else (crc << 1) & 0xFF
+        table[byte] = crc
+    return table
+
+
+_CRC8_J1850 = _crc8_table()
+
+
+def protect_payloads(can_id: int, payloads: np.ndarray) -> None:
+    """E2E Profile 1 CRC (CRC-8 SAE J1850 over ID low, ID high, bytes 1..7) into byte 0, vectorised.
+
+    Same result as ``tiltcan.wire.e2e.protect`` frame by frame (checked in iter_frames and the tests).
+    """
+    crc = np.zeros(payloads.shape[0], dtype=np.uint8)
+    for byte in (can_id & 0xFF, (can_id >> 8) & 0xFF):
+        crc = _CRC8_J1850[crc ^ np.uint8(byte)]
+    for col in range(1, payloads.shape[1]):
+        crc = _CRC8_J1850[crc ^ payloads[:, col]]
+    payloads[:, 0] = crc
+
+
 def _check_against_codec(codec: Codec, name: str, packed: bytes, signals: dict[str, float], counter: int) -> None:
     from tiltcan.wire import e2e
 
@@ -127,6 +153,11 @@ def iter_frames(
         for i in range(min(3, seq.size)):  # guard: identical to the lead's encoder
             _check_against_codec(codec, name, bytes(packed[i]),
                                  {k: float(v[i]) for k, v in signals.items()}, int(counters[i]))
+        frame_id = codec.message(name).frame_id
+        protect_payloads(frame_id, packed)
+        for i in range(min(3, seq.size)):
+            if not e2e.crc_ok(frame_id, bytes(packed[i])):
+                raise SimulationError(f"internal: vectorised CRC of {name} disagrees with e2e.protect")
         rolls.append(roll)
         payloads.append(packed)
         ids.append(codec.message(name).frame_id)
@@ -143,10 +174,9 @@ def iter_frames(
     roll_lists = [r.tolist() for r in rolls]
     stamps = times.tolist()
     n = order.size
-    protect, message_cls = e2e.protect, can.Message
+    message_cls = can.Message
     for k, (pos, s, i) in enumerate(zip(order.tolist(), which[order].tolist(), index[order].tolist(), strict=True)):
         data = bytearray(rows[s][i])
-        protect(ids[s], data)
         roll = roll_lists[s][i]
         fault = None
         if roll < p_garbage:
