@@ -12,6 +12,7 @@ from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
     from tiltcan.config import Settings
+from tiltcan.errors import LogFormatError
 from tiltcan.logs.formats import FrameWriter, read_frames
 from tiltcan.pipeline import Pipeline
 
@@ -77,6 +78,8 @@ def process_log(
             if channel and channel[0] is not None:
                 out.channel = channel[0]
             writer.write(out)
+    if report.first_time is None:
+        raise LogFormatError(f"input log {source}: no CAN frames in it (empty, or not a {Path(source).suffix} log)")
     report.frames_in = pipeline.counters.frames_in
     report.frames_out = writer.frames
     report.counters = pipeline.counters.as_dict()
