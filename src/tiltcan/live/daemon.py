@@ -25,7 +25,7 @@ from tiltcan.live.clock import Clock, SystemClock, TimeBase
 from tiltcan.live.logsetup import RateLimiter, set_level
 from tiltcan.live.notify import Notifier
 from tiltcan.live.scheduler import Scheduler
-from tiltcan.live.status import LiveCounters, status_line
+from tiltcan.live.status import LiveCounters, status_line, status_name
 
 log = logging.getLogger(__name__)
 
@@ -129,7 +129,7 @@ class Daemon:
                 if not self.ready.is_set() and self.scheduler.started:
                     self.notifier.ready(status_line(self))
                     self.ready.set()
-                    log.info("running: outputs every tick, status %s", _status_name(self.pipeline))
+                    log.info("running, outputs on their DBC cycle times, status %s", _status_name(self.pipeline))
                 if self._reload.is_set():
                     self._reload.clear()
                     self.reload()
@@ -252,5 +252,4 @@ def _bus_diff(old: Any, new: Any) -> str:
 
 
 def _status_name(pipeline: Any) -> str:
-    status = getattr(pipeline, "status", None)
-    return getattr(status, "name", str(status))
+    return status_name(getattr(pipeline, "status", None))

@@ -7,7 +7,7 @@ from dataclasses import dataclass, field
 from typing import Any, Mapping
 
 # pipeline counters worth a place in the status line, when the pipeline has them
-_PIPELINE_KEYS = ("e2e_errors", "frames_lost", "invalid", "loop_overrun", "overruns", "bus_errors", "tx_dropped")
+_PIPELINE_KEYS = ("e2e_errors", "frames_lost", "invalid_frames")
 
 
 @dataclass
@@ -46,11 +46,20 @@ def _items(counters: Any) -> Mapping[str, Any]:
     return getattr(counters, "__dict__", {}) or {}
 
 
+def status_name(status: Any) -> str:
+    """``TiltStatus`` as its value-table name (OK, DEGRADED, INVALID, INIT)."""
+    from tiltcan.wire.contract import TILT_STATUS
+
+    for name, value in TILT_STATUS.items():
+        if status == value and not isinstance(status, str):
+            return name
+    return getattr(status, "name", None) or str(status)
+
+
 def status_line(daemon: Any) -> str:
     """E.g. ``OK, rx 3000/s, tx 250/s, bus up, overruns 0, e2e_errors 0``."""
     c: LiveCounters = daemon.counters
-    status = getattr(daemon.pipeline, "status", None)
-    name = getattr(status, "name", None) or str(status)
+    name = status_name(getattr(daemon.pipeline, "status", None))
     bus = "up" if daemon.bus.up and daemon.bus.down_since is None else f"down ({daemon.bus.last_fault})"
     parts = [name, f"rx {c.rx_rate:.0f}/s", f"tx {c.tx_rate:.0f}/s", f"bus {bus}",
              f"overruns {daemon.scheduler.total_overruns}"]
