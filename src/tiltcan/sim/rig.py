@@ -99,6 +99,13 @@ class Rig:
             "inertia": self.inertia / self.gravity_torque,
         }
 
+    def theta_ddot_coefficient(self) -> float:
+        """(I_p - m l_p l12) / (m g l_p), s^2: the true coefficient of theta_dd (docs/physics.md, S4).
+
+        Eq. (21) uses I_p / (m g l_p); that is right only for l12 = 0.
+        """
+        return (self.inertia - self.mass * self.cg_distance * self.l12) / self.gravity_torque
+
     def to_dict(self) -> dict[str, float]:
         """All parameters by field name (for the truth sidecar)."""
         return {k: float(v) for k, v in asdict(self).items()}
