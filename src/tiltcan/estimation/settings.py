@@ -24,8 +24,8 @@ class PendulumSettings:
 
 @dataclass(frozen=True)
 class DifferentiatorSettings:
-    window: int = setting(8, unit="samples", min=2, max=256, doc="w of eq. 22; window of the causal differentiators")
-    prefilter_hz: float = setting(40.0, unit="Hz", min=0.0, max=1000.0, doc="low-pass before differentiating; 0 = off")
+    window: int = setting(16, unit="samples", min=2, max=256, doc="w of eq. 22; window of the causal differentiators")
+    prefilter_hz: float = setting(6.0, unit="Hz", min=0.0, max=1000.0, doc="low-pass before differentiating; 0 = off")
     prefilter_order: int = setting(
         2, unit="", min=1, max=4,
         doc="number of cascaded first-order sections of the prefilter (each exact per actual dt)",
@@ -44,7 +44,7 @@ class Alg3Settings:
 
 @dataclass(frozen=True)
 class KalmanSettings:
-    measurement: str = setting("alg2", choices=MEASUREMENTS, doc="measurement fused with the gyro (eq. 8-11)")
+    measurement: str = setting("model", choices=MEASUREMENTS, doc="measurement fused with the gyro (eq. 8-11)")
     gyro_noise: float = setting(0.05, unit="deg/s/sqrt(Hz)", min=0.0, exclusive_min=True, max=100.0, doc="gyro white-noise density")
     bias_walk: float = setting(0.002, unit="deg/s/sqrt(s)", min=0.0, max=10.0, doc="gyro bias random walk")
     measurement_noise: float = setting(0.5, unit="deg", min=0.0, exclusive_min=True, max=90.0, doc="measurement noise (1 sigma)")
