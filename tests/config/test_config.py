@@ -6,7 +6,9 @@ from pathlib import Path
 
 import pytest
 
+from tiltcan.cli import main
 from tiltcan.config import describe, load_settings
+from tiltcan.config.document import render_toml
 from tiltcan.errors import ConfigError
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -22,24 +24,30 @@ def _flatten(table, prefix=""):
             yield f"{prefix}{key}", value
 
 
-def test_documented_config_lists_every_setting_with_its_default():
+def test_documented_config_is_the_rendering_of_the_defaults():
+    """config/tiltcan.toml must be regenerated when a setting changes:
+    `tiltcan config --defaults > config/tiltcan.toml`."""
+    assert DOC.read_text() == render_toml()
+
+
+def test_documented_config_lists_every_setting_with_its_default_and_a_comment():
     documented = dict(_flatten(tomllib.loads(DOC.read_text())))
-    for key, default, unit, doc in describe():
-        assert key in documented, f"{key} missing from config/tiltcan.toml"
-        assert documented[key] == default, f"{key}: file says {documented[key]!r}, default is {default!r}"
     assert set(documented) == {row[0] for row in describe()}
-
-
-def test_documented_config_comments_every_key():
+    for key, default, unit, doc in describe():
+        assert documented[key] == default, key
     lines = DOC.read_text().splitlines()
     for i, line in enumerate(lines):
         if re.match(r"^[a-z_0-9]+ = ", line):
-            table_header = next(l for l in reversed(lines[:i]) if l.startswith("["))
-            repeated_sensor = table_header in ("[inputs.gyro]", "[inputs.accel]", "[inputs.pot]")
-            above = lines[:i]
-            while above and re.match(r"^[a-z_0-9]+ = ", above[-1]):  # keys grouped under one comment
-                above.pop()
-            assert repeated_sensor or (above and above[-1].startswith("#")), f"line {i + 1} '{line}' has no comment"
+            assert lines[i - 1].startswith("#"), f"line {i + 1} '{line}' has no comment"
+
+
+def test_config_command_shows_the_merged_layers(tmp_path, capsys):
+    config = tmp_path / "c.toml"
+    config.write_text("[bus]\nchannel = 'vcan3'\n")
+    assert main(["config", "--config", str(config), "--set", "estimation.primary=alg2"]) == 0
+    shown = tomllib.loads(capsys.readouterr().out)
+    assert shown["bus"]["channel"] == "vcan3" and shown["estimation"]["primary"] == "alg2"
+    assert load_settings(overrides=dict(_flatten(shown))) == load_settings(config, None, {"estimation.primary": "alg2"})
 
 
 def test_shipped_files_load():
