@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+import numpy as np
 from rich.console import Console
 from rich.panel import Panel
 
@@ -37,6 +38,18 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
 
 def _candump_line(msg) -> str:
     return f"({msg.timestamp:.6f}) vcan0 {msg.arbitration_id:03X}#{bytes(msg.data).hex().upper()}"
+
+
+def _cantools_text(codec, msg) -> str:
+    """One frame as ``python -m cantools decode --single-line`` shows it."""
+    message = codec.message_by_id(msg.arbitration_id)
+    values = message.decode(bytes(msg.data))
+    parts = []
+    for sig in message.signals:
+        v = values[sig.name]
+        text = f"{v:.{max(0, -int(np.floor(np.log10(sig.scale))))}f}" if isinstance(v, float) else str(v)
+        parts.append(f"{sig.name}: {text}" + (f" {sig.unit}" if sig.unit and not isinstance(v, str) else ""))
+    return f"{message.name}({', '.join(parts)})"
 
 
 def _do_demo(args: argparse.Namespace) -> int:
@@ -69,7 +82,7 @@ def _do_demo(args: argparse.Namespace) -> int:
     frames = list(read_frames(tilt_log))
     estimate_id = codec.message("TiltEstimate").frame_id
     sample = [m for m in frames if m.arbitration_id == estimate_id][len(frames) // 20: len(frames) // 20 + 3]
-    lines = [_candump_line(m) + "  ::  " + codec.message("TiltEstimate").decode(bytes(m.data)).__repr__() for m in sample]
+    lines = [f"{_candump_line(m)}\n    {_cantools_text(codec, m)}" for m in sample]
     console.print(Panel("\n".join(lines), title="4. TiltEstimate frames (candump -L :: cantools decode)"))
 
     if not args.no_plot:
@@ -87,6 +100,7 @@ def _do_demo(args: argparse.Namespace) -> int:
 def _plot(result, series, path: Path) -> Path | None:
     try:
         import matplotlib
+        import numpy as np
 
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
@@ -94,13 +108,22 @@ def _plot(result, series, path: Path) -> Path | None:
         return None
     fig, (top, bottom) = plt.subplots(2, 1, figsize=(11, 7), sharex=True)
     top.plot(result.t, result.theta_deg, "k", lw=2, label="true tilt")
-    for name in ("TiltAccel", "TiltPendulum", "TiltAlg2", "TiltAngle"):
+    spread = 1.0
+    for name, style in (("TiltAccel", dict(color="0.7", lw=0.5)), ("TiltPendulum", dict(lw=0.9)),
+                        ("TiltAlg2", dict(lw=0.9)), ("TiltAngle", dict(lw=1.4))):
         s = series.get(name)
-        if s is not None:
-            top.plot(s.t, s.value, lw=0.8, label=name)
-            bottom.plot(s.t, s.value - result.truth_at(s.t), lw=0.8, label=name)
+        if s is None:
+            continue
+        err = s.value - result.truth_at(s.t)
+        top.plot(s.t, s.value, label=name, **style)
+        bottom.plot(s.t, err, label=name, **style)
+        if name != "TiltAccel":
+            spread = max(spread, float(np.nanpercentile(np.abs(err), 99.5)))
+    top.set_ylim(result.theta_deg.min() - 10, result.theta_deg.max() + 10)
+    bottom.set_ylim(-1.2 * spread, 1.2 * spread)
     top.set_ylabel("tilt, deg")
     top.legend(loc="upper right", fontsize=8)
+    top.set_title(f"{result.scenario}, vibration {result.vibration}")
     bottom.set_ylabel("error, deg")
     bottom.set_xlabel("time, s")
     bottom.set_ylim(-5, 5)
