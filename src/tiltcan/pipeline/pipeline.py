@@ -70,7 +70,8 @@ class Pipeline:
         self.status = TILT_STATUS["INIT"]
         self._initialised = False
         self._asin_latched = False
-        self._last_pot = math.nan
+        self._missing_now: frozenset[str] = frozenset(INPUT_MESSAGE)
+        self.last_pot = math.nan  # the rig's reference tilt, deg (not an estimator input)
 
     # -- configuration -----------------------------------------------------------
 
@@ -149,7 +150,7 @@ class Pipeline:
         elif name == "accel":
             self.bank.on_accel(t, v["AccelX"], v["AccelY"])
         else:
-            self._last_pot = v["PotAngle"]
+            self.last_pot = v["PotAngle"]
 
     # -- bus events from the live loop -----------------------------------------------
 
@@ -189,7 +190,6 @@ class Pipeline:
         return self.inputs.missing(now, self.schedule.started if self.schedule.started is not None else now)
 
     def _update_status(self, now: float, est: Estimates) -> None:
-        self._now = now
         self._missing_now = self._missing(now)
         primary = est.value(self.settings.estimation.primary)
         needed_seen = all(self.inputs[n].seen for n in self._needed)
