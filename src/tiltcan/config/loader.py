@@ -9,13 +9,13 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import tomllib
 import typing
 from pathlib import Path
 from typing import Any, Mapping
 
 from tiltcan.config.model import PARAMS_TABLES, Settings
 from tiltcan.errors import ConfigError
+from tiltcan.tomlfile import read_toml
 
 META_TABLE = "meta"  # free-form provenance in params files; not a setting
 
@@ -43,22 +43,6 @@ class _Layer:
     def __init__(self, source: str, values: Mapping[str, Any]) -> None:
         self.source = source
         self.values = values
-
-
-def _read_toml(path: Path, what: str) -> dict[str, Any]:
-    try:
-        with open(path, "rb") as fh:
-            return tomllib.load(fh)
-    except FileNotFoundError as exc:
-        raise ConfigError(f"{what} {path}: no such file") from exc
-    except IsADirectoryError as exc:
-        raise ConfigError(f"{what} {path}: is a directory, not a TOML file") from exc
-    except PermissionError as exc:
-        raise ConfigError(f"{what} {path}: permission denied") from exc
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{what} {path}: not valid TOML: {exc}") from exc
-    except UnicodeDecodeError as exc:
-        raise ConfigError(f"{what} {path}: not valid UTF-8 text") from exc
 
 
 def _check_keys(cls: type, values: Mapping[str, Any], prefix: str, source: str) -> None:
@@ -189,13 +173,13 @@ def load_settings(
     layers: list[_Layer] = []
     if config is not None:
         path = Path(config)
-        values = _read_toml(path, "config file")
+        values = read_toml(path, "config file")
         _check_keys(Settings, values, "", f"config file {path}")
         layers.append(_Layer(f"config file {path}", values))
     if params is not None:
         path = Path(params)
         source = f"params file {path}"
-        values = _restrict_params(_read_toml(path, "params file"), source)
+        values = _restrict_params(read_toml(path, "params file"), source)
         _check_keys(Settings, values, "", source)
         layers.append(_Layer(source, values))
     if overrides:

@@ -13,12 +13,12 @@ Units are SI throughout: kg, m, kg m^2, N m s/rad, N m, m/s^2.
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 from typing import Any
 
 from tiltcan.errors import SimulationError
+from tiltcan.tomlfile import read_toml
 
 STANDARD_GRAVITY = 9.80665  # m/s^2
 
@@ -149,15 +149,7 @@ def rig_from_mapping(values: dict[str, Any], source: str = "rig") -> Rig:
 def load_rig(path: str | Path) -> Rig:
     """Read a rig TOML file (see ``config/rig.toml``): a ``[rig]`` table of SI values."""
     path = Path(path)
-    try:
-        with path.open("rb") as fh:
-            data = tomllib.load(fh)
-    except FileNotFoundError as exc:
-        raise SimulationError(f"rig file {str(path)!r} not found") from exc
-    except OSError as exc:
-        raise SimulationError(f"rig file {str(path)!r} unreadable: {exc.strerror}") from exc
-    except tomllib.TOMLDecodeError as exc:
-        raise SimulationError(f"rig file {str(path)!r} is not valid TOML: {exc}") from exc
+    data = read_toml(path, "rig file", SimulationError)
     extra = set(data) - {"rig"}
     if extra:
         raise SimulationError(f"{path}: unknown table or key {sorted(extra)[0]!r} (expected [rig])")
