@@ -165,20 +165,25 @@ def test_simulator_noise_free_eq18_rig():
 def test_simulator_noise_free_default_rig_with_lever():
     """The simulator's default rig has P2 0.2 m above the tilt axis: the pivot's
     tangential acceleration l12 theta_dd swings the pendulum (not in eq. 18).
-    Algorithm 2 then misses (l12/g) theta_dd (~1.7 deg at the peak); Algorithm 3
+    Algorithm 2 as printed (lever = 0) then misses (l12/g) theta_dd (~1.7 deg at
+    the peak); corrected Algorithm 2 (coefficient L - J, J = l12/g), Algorithm 3
     with M = l12/g - L and the model with lever = l12/g absorb it. Tolerance as
     above plus the Coulomb dead band (coulomb / (m g l_p) = 0.02 deg)."""
     sim = pytest.importorskip("tiltcan.sim")
     res = sim.simulate("sigmoid", seconds=4.0, vibration="none", seed=0, sensors=_clean_suite())
     p = res.rig.normalised()
     lever = res.rig.l12 / res.rig.gravity
-    s = exact_settings(p["damping"], p["inertia"], lever=lever)
-    t, r = run_bank(EstimatorBank(s), res, every=0.002)
-    truth = res.truth_at(t)
-    sel = t > 1.0
     deadband = math.degrees(res.rig.friction_deadband)
-    for n in ("alg3", "model", "kalman"):
-        e = r[n][sel] - truth[sel]
-        assert rms(e) < 0.05 + deadband, (n, rms(e))
-    e2 = r["alg2"][sel] - truth[sel]
-    assert np.max(np.abs(e2)) > 0.5 * lever * np.max(np.abs(res.theta_ddot))  # the unmodelled term is visible
+    sel = None
+    for with_lever in (True, False):
+        s = exact_settings(p["damping"], p["inertia"], lever=lever if with_lever else 0.0)
+        t, r = run_bank(EstimatorBank(s), res, every=0.002)
+        truth = res.truth_at(t)
+        sel = t > 1.0
+        e2 = r["alg2"][sel] - truth[sel]
+        if with_lever:
+            for n in ("alg2", "alg3", "model", "kalman"):
+                e = r[n][sel] - truth[sel]
+                assert rms(e) < 0.05 + deadband, (n, rms(e))
+        else:  # eq. 21 as printed: the unmodelled pivot term is visible
+            assert np.max(np.abs(e2)) > 0.5 * lever * np.max(np.abs(res.theta_ddot))

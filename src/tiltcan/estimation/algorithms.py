@@ -45,9 +45,18 @@ def alg1(phi: float, phi_d: float, phi_dd: float, damping: float, inertia: float
     return phi + s * RAD, clipped
 
 
-def alg2(phi: float, phi_d: float, phi_dd: float, g_d: float, damping: float, inertia: float) -> tuple[float, bool]:
-    """Algorithm 2 (eq. 21, corrected sign): theta = phi + asin(K phi_d + L (phi_dd - G_d))."""
-    s, clipped = clipped_asin((damping * phi_d + inertia * (phi_dd - g_d)) * DEG)  # eq. 21
+def alg2(
+    phi: float, phi_d: float, phi_dd: float, g_d: float, damping: float, inertia: float, lever: float = 0.0
+) -> tuple[float, bool]:
+    """Algorithm 2 (eq. 21-22, corrected): theta = phi + asin(K phi_d + L phi_dd - (L - J) G_d).
+
+    Eq. 21 writes the body's angular acceleration with the coefficient L = I_p/(m g l_p);
+    the full model (docs/physics.md) adds the tangential acceleration of the pivot P2,
+    l12 theta_dd, which swings the pendulum the other way: the coefficient is
+    (I_p - m l_p l12)/(m g l_p) = L - J with J = l12/g (``lever``). J = 0 is eq. 21
+    as printed (with eq. 18's sign).
+    """
+    s, clipped = clipped_asin((damping * phi_d + inertia * phi_dd - (inertia - lever) * g_d) * DEG)  # eq. 21
     return phi + s * RAD, clipped
 
 

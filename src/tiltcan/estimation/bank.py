@@ -107,6 +107,7 @@ class EstimatorBank:
         self._gap = s.gap_s
         self._damping = s.pendulum.damping
         self._inertia = s.pendulum.inertia
+        self._lever = s.pendulum.lever
         a3 = s.alg3
         self.set_alg3_params(a3.k, a3.l, a3.m, a3.n)
         self._measurement = s.kalman.measurement
@@ -159,7 +160,7 @@ class EstimatorBank:
         if t - gch.t <= self._gap:  # the gyro is alive
             g_d = gch.g_d
             if phi_dd == phi_dd and g_d == g_d:
-                alg[1], c2 = alg2(phi_deg, phi_d, phi_dd, g_d, self._damping, self._inertia)
+                alg[1], c2 = alg2(phi_deg, phi_d, phi_dd, g_d, self._damping, self._inertia, self._lever)
                 rate = gch.g - self._kalman.bias_or_zero
                 alg[2], c3 = alg3(phi_deg, phi_d, phi_dd, g_d, rate, self._k, self._l, self._m, self._n)
                 if c2 or c3:
