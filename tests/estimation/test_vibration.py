@@ -64,3 +64,15 @@ def test_dropouts_restart_cleanly():
     assert np.all(np.isnan(r["alg2"][during]))
     assert np.all(np.isfinite(r["alg1"][during]))
     assert not math.isnan(r["pendulum"][during][-1])
+
+
+def test_paper_ordering_on_the_sigmoid_step_without_vibration():
+    """Issue 3, acceptance 2 (Figs. 5, 9, 11): with calibrated parameters and the
+    default (noisy, quantised, jittered) sensors, Algorithm 1 improves on the raw
+    pendulum and Algorithm 2 on Algorithm 1 -- the latter only because tiltcan's
+    Algorithm 2 carries the pivot term eq. 18 lacks (docs/estimators.md)."""
+    res = sim.simulate("sigmoid", seconds=6.0, vibration="none", seed=0)
+    e, _ = errors(res, rig_settings(res))
+    rms = {n: v[0] for n, v in e.items()}
+    assert rms["alg1"] < 0.9 * rms["pendulum"]
+    assert rms["alg2"] < 0.8 * rms["alg1"]
