@@ -57,7 +57,7 @@ def _do_demo(args: argparse.Namespace) -> int:
     from tiltcan.sim.logwriter import write_log
     from tiltcan.wire import Codec
 
-    settings = settings_from_args(args)
+    settings_from_args(args)  # a bad --config/--set fails before the simulation runs
     console = Console()
     out = args.output_dir
     out.mkdir(parents=True, exist_ok=True)
@@ -67,6 +67,11 @@ def _do_demo(args: argparse.Namespace) -> int:
         result = simulate(args.scenario, seconds=args.seconds, vibration=args.vibration, seed=args.seed)
         summary = write_log(result, sim_log)
     console.print(f"[bold]1. simulated[/bold] {summary.total} sensor frames -> {sim_log} (truth: {summary.truth})")
+    if args.params is None:  # the rig as a calibrated user knows it
+        args.params = out / "rig-params.toml"
+        args.params.write_text(result.rig.params_toml())
+        console.print(f"   rig parameters (as 'tiltcan calibrate' would write them) -> {args.params}")
+    settings = settings_from_args(args)
 
     with console.status("running the pipeline over the log"):
         report = process_log(sim_log, tilt_log, settings)

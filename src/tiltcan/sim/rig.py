@@ -99,6 +99,30 @@ class Rig:
             "inertia": self.inertia / self.gravity_torque,
         }
 
+    def params_toml(self) -> str:
+        """The parameter file a perfect ``tiltcan calibrate`` would write for this rig.
+
+        Same schema as ``config/params.toml``: the normalised damping and inertia,
+        the pivot lever l12/g, and Algorithm 3's (K, L, M, N) = (damping, inertia,
+        lever - inertia, 0), i.e. the exact coefficients of docs/physics.md.
+        """
+        n = self.normalised()
+        lever = self.l12 / self.gravity
+        return (
+            "# Exact parameters of a simulated rig (what a perfect calibration would find).\n"
+            "[meta]\n"
+            f'source = "tiltcan.sim Rig(l12={self.l12:g} m, f_n={self.natural_frequency_hz:.3f} Hz)"\n\n'
+            "[estimation.pendulum]\n"
+            f"damping = {n['damping']!r}\n"
+            f"inertia = {n['inertia']!r}\n"
+            f"lever = {lever!r}\n\n"
+            "[estimation.alg3]\n"
+            f"k = {n['damping']!r}\n"
+            f"l = {n['inertia']!r}\n"
+            f"m = {lever - n['inertia']!r}\n"
+            "n = 0.0\n"
+        )
+
     def theta_ddot_coefficient(self) -> float:
         """(I_p - m l_p l12) / (m g l_p), s^2: the true coefficient of theta_dd (docs/physics.md, S4).
 
