@@ -11,28 +11,41 @@ from tiltcan.live.clock import TimeBase
 from tiltcan.live.scheduler import Scheduler
 
 
-def _run(sched: Scheduler, clock: FakeClock, until: float, jitter) -> list:
+class JitterClock(FakeClock):
+    """Sleeps overshoot their deadline by ``jitter()``, like a busy OS."""
+
+    def __init__(self, t0: float, jitter=lambda: 0.0) -> None:
+        super().__init__(t0)
+        self.jitter = jitter
+
+    def sleep_until(self, deadline: float) -> None:
+        if deadline > self.t:
+            self.advance_to(deadline + self.jitter())
+
+
+def _run(sched: Scheduler, clock: JitterClock, until: float, jitter) -> list:
+    clock.jitter = jitter
     sent = []
-
-    def wait(deadline: float) -> None:
-        clock.advance_to(deadline + jitter())
-
     while clock.t < until:
-        for msg in sched.step(wait):
+        for msg in sched.step():
             sent.append((clock.t, msg))
     return sent
 
 
 def test_first_tick_runs_at_once_and_anchors_the_schedule() -> None:
-    clock, p = FakeClock(5.0), FakePipeline()
+    clock, p = JitterClock(5.0), FakePipeline()
     sched = Scheduler(p, clock, late_s=0.005)
-    out = sched.step(lambda d: pytest.fail("waited before the first tick"))
+    drained = []
+    out = sched.step(lambda: drained.append(clock.t))
+    assert drained == [5.0] and clock.t == 5.0  # no waiting before the first tick
     assert {m.arbitration_id for m in out} == {0x200, 0x220}
     assert sched.next_deadline() == pytest.approx(5.010)
+    sched.step(lambda: drained.append(clock.t))
+    assert drained == [5.0, 5.010]  # frames are drained at the deadline, before the tick
 
 
 def test_no_drift_over_100k_ticks_with_jitter() -> None:
-    clock, p = FakeClock(0.0), FakePipeline()
+    clock, p = JitterClock(0.0), FakePipeline()
     sched = Scheduler(p, clock, late_s=0.005)
     rng = random.Random(1)
     sent = _run(sched, clock, 1000.0, lambda: rng.uniform(0.0, 0.0008))
@@ -44,9 +57,9 @@ def test_no_drift_over_100k_ticks_with_jitter() -> None:
 
 
 def test_late_tick_is_counted_and_not_bunched() -> None:
-    clock, p = FakeClock(0.0), FakePipeline()
+    clock, p = JitterClock(0.0), FakePipeline()
     sched = Scheduler(p, clock, late_s=0.005)
-    sched.step(lambda d: None)
+    sched.step()
     stall = iter([0.0] * 10 + [0.047] + [0.0] * 100)  # one wait overshoots by 47 ms
     sent = _run(sched, clock, 0.5, lambda: next(stall))
     assert sched.total_overruns == 1
@@ -64,7 +77,7 @@ def test_late_tick_is_counted_and_not_bunched() -> None:
 
 
 def test_small_lateness_is_not_an_overrun() -> None:
-    clock, p = FakeClock(0.0), FakePipeline()
+    clock, p = JitterClock(0.0), FakePipeline()
     sched = Scheduler(p, clock, late_s=0.005)
     _run(sched, clock, 1.0, lambda: 0.004)
     assert sched.total_overruns == 0

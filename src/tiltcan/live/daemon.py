@@ -1,7 +1,7 @@
 """The live loop: bus in, pipeline, fixed-rate outputs, systemd integration.
 
-One thread. Each turn either runs the due tick (and sends its frames) or waits for
-a frame until the next deadline. Frames' kernel timestamps are mapped into the
+One thread. Each turn sleeps until the next output deadline, handles the frames
+received meanwhile, runs the tick and sends its frames. Frames' kernel timestamps are mapped into the
 monotonic time base the scheduler uses (:class:`~tiltcan.live.clock.TimeBase`), so
 the pipeline sees one clock. Bus faults are the :class:`BusManager`'s; anything
 unexpected is logged (rate-limited), counted, and survived, unless every turn has
@@ -30,6 +30,7 @@ from tiltcan.live.status import LiveCounters, status_line, status_name
 log = logging.getLogger(__name__)
 
 ERROR_PAUSE_S = 0.005  # after an unexpected error, so a failing turn cannot spin
+MAX_FRAMES_PER_TURN = 1000  # a flood of frames must not delay the outputs
 
 
 class Daemon:
@@ -143,18 +144,28 @@ class Daemon:
         return code
 
     def _turn(self) -> None:
-        out = self.scheduler.step(self._wait)
+        out = self.scheduler.step(self._drain)
         if out:
             self._send(out)
 
-    def _wait(self, deadline: float) -> None:
-        msg = self.bus.recv(deadline)
-        if msg is not None:
-            self.timebase.update()
+    def _drain(self) -> None:
+        """Handle every frame received since the last tick (bounded per turn).
+
+        Frames carry kernel receive timestamps, so handling them at the tick instead
+        of on arrival changes nothing for the estimators and saves a wake-up per frame.
+        """
+        bus, timebase = self.bus, self.timebase
+        now = self.clock.monotonic()
+        for _ in range(MAX_FRAMES_PER_TURN):
+            msg = bus.recv(now)
+            if msg is None:
+                return
+            timebase.update()
             try:
                 self._handle(msg)
             except Exception as exc:  # one bad frame must not cost the turn; logged and counted
                 self._unexpected(exc, "handling a frame")
+        self.counters.drain_limited += 1
 
     def _handle(self, msg: can.Message) -> None:
         c = self.counters

@@ -32,10 +32,15 @@ def play(
     speed: float = 1.0,
     stop: threading.Event | None = None,
     lead_s: float = 0.0,
+    stamp: bool = False,
 ) -> ReplayResult:
     """Send ``frames`` (sorted by timestamp) in real time; returns what happened.
 
-    ``lead_s`` delays the first frame (time for a receiver to get going).
+    ``lead_s`` delays the first frame (time for a receiver to get going). ``stamp``
+    sets each frame's timestamp to the wall-clock time it was due, as a kernel
+    would stamp it on arrival; with python-can's virtual bus opened with
+    ``preserve_timestamps=True`` the receiver then sees timestamps free of this
+    sender's scheduling jitter (in one process, threads share the GIL).
     """
     clock = clock or SystemClock()
     result = ReplayResult()
@@ -50,6 +55,8 @@ def play(
             t_first = msg.timestamp
             result.first_stamp = t_first
         due = start + (msg.timestamp - t_first) / speed
+        if stamp:
+            msg.timestamp = result.start_wall + (due - start)
         clock.sleep_until(due)
         late = clock.monotonic() - due
         if late > result.max_late_s:

@@ -1,9 +1,9 @@
 """Fixed-rate scheduling on absolute deadlines.
 
 The pipeline owns the per-message output schedule (``next_due()`` / ``tick(now)``);
-the scheduler decides, on the monotonic clock, whether the earliest deadline has
-come, runs the tick, and counts late ticks. It never sleeps a period: it waits until
-an absolute deadline, so lateness in one tick never shifts the ones after it, and a
+the scheduler sleeps on the monotonic clock until the earliest deadline, runs the
+tick, and counts late ticks. It never sleeps a period: it waits until an absolute
+deadline, so lateness in one tick never shifts the ones after it, and a
 tick that runs late by several periods sends each message once (the pipeline's
 contract), so nothing is bunched.
 """
@@ -81,16 +81,17 @@ class Scheduler:
             stats.overruns += 1
         return out
 
-    def step(self, wait: Callable[[float], None]) -> list[can.Message]:
-        """One turn: tick if due, else ``wait(deadline)`` (which may return early,
-        e.g. when a frame arrives). Returns the frames the tick produced (maybe none).
+    def step(self, before_tick: Callable[[], None] | None = None) -> list[can.Message]:
+        """One turn: sleep until the next absolute deadline (``clock.sleep_until``),
+        run ``before_tick`` (the daemon drains the frames received meanwhile, so the
+        tick sees every frame stamped up to now), then tick. Returns the frames the
+        tick produced (none if the clock was not yet at the deadline).
         """
-        now = self.clock.monotonic()
-        out = self.poll(now)
-        if out is not None:
-            return out
-        wait(self.next_deadline())
-        return []
+        self.clock.sleep_until(self.next_deadline())
+        if before_tick is not None:
+            before_tick()
+        out = self.poll(self.clock.monotonic())
+        return out if out is not None else []
 
     def take_stats(self) -> TickStats:
         """The stats since the last call, and reset them."""

@@ -21,6 +21,7 @@ class LiveCounters:
     error_frames: int = 0
     error_classes: dict[str, int] = field(default_factory=dict)
     loop_errors: int = 0
+    drain_limited: int = 0  # turns that left frames for the next one (a flood)
     reloads: int = 0
     reload_failures: int = 0
     rx_rate: float = 0.0
