@@ -18,6 +18,7 @@ class FakeClock:
         self.t = t0
         self.wall_offset = WALL_OFFSET
         self.hooks: list[tuple[float, Callable[[], None]]] = []  # (time, action), run once
+        self.steps: list[tuple[float, float]] = []  # (monotonic time, wall offset from then on)
 
     def monotonic(self) -> float:
         return self.t
@@ -27,6 +28,19 @@ class FakeClock:
 
     def sleep_until(self, deadline: float) -> None:
         self.advance_to(deadline)
+
+    def step_wall(self, delta: float) -> None:
+        """The wall clock jumps by ``delta`` now (NTP step, operator)."""
+        self.wall_offset += delta
+        self.steps.append((self.t, self.wall_offset))
+
+    def wall_at(self, t: float) -> float:
+        """The wall-clock reading at monotonic ``t`` (what a kernel stamp then says)."""
+        offset = WALL_OFFSET if not self.steps or t < self.steps[0][0] else self.wall_offset
+        for since, value in self.steps:
+            if since <= t:
+                offset = value
+        return t + offset
 
     def advance_to(self, t: float) -> None:
         if t > self.t:
@@ -121,7 +135,7 @@ class FakeBus:
             if self.link.state != "up":
                 continue  # lost while the link is down
             if msg.is_error_frame or msg.arbitration_id in self.ids:
-                msg.timestamp = t + clock.wall_offset
+                msg.timestamp = clock.wall_at(t)  # stamped on arrival, as the kernel does
                 return msg
         clock.advance_to(end)
         self._check()

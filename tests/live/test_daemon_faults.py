@@ -202,3 +202,21 @@ def test_reload_never_switches_the_bus(caplog) -> None:
     _run_until(d, clock, 0.4)
     assert d.settings.bus.channel == "can0" and p.reloaded[0].bus.channel == "can0"
     assert "need a restart" in caplog.text
+
+
+def test_wall_clock_steps_do_not_disturb_the_time_base() -> None:
+    clock = FakeClock(100.0)
+    link = FakeLink(clock)
+    for i in range(300):
+        link.schedule(100.0 + 0.001 * i, can.Message(arbitration_id=0x101, data=bytes(8), is_extended_id=False))
+    clock.at(100.1005, lambda: clock.step_wall(+3600.0))  # NTP steps +1 h between two ticks
+    clock.at(100.2005, lambda: clock.step_wall(-7200.0))  # and back 2 h
+    d, p = _daemon(clock, link)
+    _run_until(d, clock, 100.4)
+    stamps = [m.timestamp for m in p.fed]
+    assert len(stamps) == 300
+    assert all(b >= a for a, b in zip(stamps, stamps[1:]))  # never backwards
+    assert max(abs(s - (100.0 + 0.001 * i)) for i, s in enumerate(stamps)) < 0.011  # at worst the receive time
+    assert 1 <= d.timebase.fixups <= 20  # frames stamped before a step, read after it
+    times = _fast_times(link)
+    assert len(times) == pytest.approx(40, abs=1)  # outputs unaffected by the steps

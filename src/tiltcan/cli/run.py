@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import gc
 import logging
 
 from tiltcan.cli.common import add_settings_options, settings_from_args
@@ -40,6 +41,10 @@ def _do_run(args: argparse.Namespace) -> int:
     settings = _load(args)  # ConfigError: one line, exit 2 (the CLI's main)
     configure_logging(settings.daemon.log_level)
     daemon = Daemon(settings, reload=lambda: _load(args))
+    # everything built so far lives as long as the process: keep it out of the
+    # collector's way, so collections stay short while the loop ticks
+    gc.collect()
+    gc.freeze()
     restore = daemon.install_signal_handlers()
     try:
         return daemon.run()  # BusError when the bus cannot be opened: one line, exit 1
