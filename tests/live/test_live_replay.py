@@ -126,14 +126,19 @@ def test_output_periods_on_the_virtual_bus(sigmoid_frames) -> None:
         if msg.senders != ["TILTCAN"]:
             continue
         nominal = msg.cycle_time / 1000.0
-        median, p99_dev = _period_stats(by_id[msg.frame_id], nominal)
-        print(f"{msg.name}: median {median * 1000:.3f} ms, p99 |dev| {p99_dev * 1000:.3f} ms")
-        assert abs(median - nominal) <= 0.01 * nominal, msg.name
+        times = by_id[msg.frame_id]
+        median, p99_dev = _period_stats(times, nominal)
+        mean = (times[-1] - times[0]) / (len(times) - 1)
+        print(f"{msg.name}: median {median * 1000:.3f} ms, p99 |dev| {p99_dev * 1000:.3f} ms, mean {mean * 1000:.4f} ms")
+        # absolute deadlines: whatever the jitter, no drift and no lost or extra cycles
+        assert abs(mean - nominal) <= 0.005 * nominal, msg.name
+        if abs(median - nominal) > 0.01 * nominal:
+            worst.append(f"{msg.name} median {median * 1e3:.3f} ms")
         if p99_dev > 0.10 * nominal:
             worst.append(f"{msg.name} p99 |dev| {p99_dev * 1e3:.2f} ms")
     print(f"host sleep jitter p99 {noise * 1e3:.3f} ms, load {os.getloadavg()[0]:.2f}")
     if worst and noise > QUIET_HOST_P99_S:
-        pytest.skip(f"host too busy to judge p99 (bare sleep p99 {noise * 1e3:.2f} ms): {'; '.join(worst)}")
+        pytest.skip(f"host too busy to judge median/p99 (bare sleep p99 {noise * 1e3:.2f} ms): {'; '.join(worst)}")
     assert not worst, worst
     assert live.daemon.scheduler.total_overruns <= 2
 

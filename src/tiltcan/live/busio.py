@@ -12,6 +12,7 @@ from __future__ import annotations
 import enum
 import errno
 import logging
+import math
 from typing import Callable, Iterable
 
 import can
@@ -171,6 +172,20 @@ class BusManager:
         timeout = max(0.0, deadline - self.clock.monotonic())
         try:
             msg = self.bus.recv(timeout)
+        except (can.CanError, OSError) as exc:
+            self._fault(exc, sending=False)
+            return None
+        if msg is not None and not self.healthy:
+            self._mark_healthy()
+        return msg
+
+    def poll(self) -> can.Message | None:
+        """A frame already received, or None at once (reopens a down bus when due)."""
+        bus = self.bus
+        if bus is None:
+            return self.recv(-math.inf)
+        try:
+            msg = bus.recv(0.0)
         except (can.CanError, OSError) as exc:
             self._fault(exc, sending=False)
             return None

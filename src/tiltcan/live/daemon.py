@@ -154,15 +154,16 @@ class Daemon:
         Frames carry kernel receive timestamps, so handling them at the tick instead
         of on arrival changes nothing for the estimators and saves a wake-up per frame.
         """
-        bus, timebase = self.bus, self.timebase
-        now = self.clock.monotonic()
-        for _ in range(MAX_FRAMES_PER_TURN):
-            msg = bus.recv(now)
+        poll, timebase, handle = self.bus.poll, self.timebase, self._handle
+        timebase.update()
+        for n in range(MAX_FRAMES_PER_TURN):
+            msg = poll()
             if msg is None:
                 return
-            timebase.update()
+            if n & 31 == 31:
+                timebase.update()  # a long drain: keep 'now' current for the time base
             try:
-                self._handle(msg)
+                handle(msg)
             except Exception as exc:  # one bad frame must not cost the turn; logged and counted
                 self._unexpected(exc, "handling a frame")
         self.counters.drain_limited += 1
