@@ -70,7 +70,13 @@ long ptrace(enum __ptrace_request request, ...)
             memcpy(&host_bv, full_state + XSAVE_HEADER_OFFSET, 8);
             memcpy(full_state, uml->iov_base, uml->iov_len);
             memcpy(&uml_bv, full_state + XSAVE_HEADER_OFFSET, 8);
-            uint64_t own = features_within(uml->iov_len);
+            /* CPUID traps to the hypervisor in a VM: ask once per buffer length */
+            static __thread size_t own_len;
+            static __thread uint64_t own;
+            if (own_len != uml->iov_len) {
+                own = features_within(uml->iov_len);
+                own_len = uml->iov_len;
+            }
             uint64_t bv = (uml_bv & own) | (host_bv & ~own);
             memcpy(full_state + XSAVE_HEADER_OFFSET, &bv, 8);
             return real_ptrace(PTRACE_SETREGSET, pid, addr, &full);
