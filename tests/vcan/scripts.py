@@ -1,0 +1,39 @@
+"""Bash building blocks for scenario scripts (prepended to every daemon scenario)."""
+
+COMMON = r"""
+# Record the bus but the flood IDs 0x7A0/0x7A1, appending (candump exits when its link goes
+# down). In the guest into its tmpfs: a hostfs write stalls the whole (single-threaded) UML
+# kernel, and with it the daemon's output; rec_stop copies the recording to $JOB.
+if [ "$GUEST" = uml ]; then RECDIR=/tmp; else RECDIR="$JOB"; fi
+rec() { candump -L "$CAN,7A0~7FE" >> "$RECDIR/rec.log" 2>> "$JOB/candump.err" & REC=$!; wait_socket $REC; }
+rec_stop() {
+  kill $REC 2>/dev/null || true; wait $REC 2>/dev/null || true
+  [ "$RECDIR" = "$JOB" ] || cp "$RECDIR/rec.log" "$JOB/rec.log"
+}
+# wait for N frames of one ID (hex, no 0x), at most S seconds
+now() { date +%s.%N; }
+mark() { echo "$1 $(now)" >> "$JOB/events.txt"; }  # a few lines: fine on hostfs
+# a process holds a socket (candump/the daemon is listening)
+wait_socket() {
+  for _ in $(seq 600); do ls -l "/proc/$1/fd" 2>/dev/null | grep -q socket && return 0; sleep 0.05; done
+  echo "no socket in pid $1" >&2; return 1
+}
+frames_of() { timeout "$3" candump -n "$2" "$CAN,$1:7FF" > /dev/null; }
+start_daemon() {
+  "$VBIN/tiltcan" run --interface socketcan --channel "$CAN" "$@" \
+      > "$RECDIR/run.out" 2> "$RECDIR/run.err" &
+  DAEMON=$!
+  # start-up in the guest is slow (Python imports through slow system calls)
+  frames_of 200 1 240 || { echo "daemon sent no TiltEstimate" >&2; cat "$JOB/run.err" >&2; return 1; }
+  mark started
+}
+alive() { kill -0 "$DAEMON" 2>/dev/null; }
+sigterm_daemon() {
+  local t0 t1 rc
+  t0=$(now); kill -TERM "$DAEMON"; set +e; wait "$DAEMON"; rc=$?; set -e; t1=$(now)
+  awk -v rc="$rc" -v a="$t0" -v b="$t1" 'BEGIN { printf "{\"rc\": %d, \"seconds\": %.6f}\n", rc, b - a }' \
+      > "$JOB/sigterm.json"
+  [ "$RECDIR" = "$JOB" ] || cp "$RECDIR/run.out" "$RECDIR/run.err" "$JOB/"
+}
+decode() { "$VBIN/python" -m cantools decode --single-line "$REPO/dbc/tiltcan.dbc" < "$JOB/rec.log" > "$JOB/decoded.txt"; }
+"""
