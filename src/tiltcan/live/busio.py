@@ -238,6 +238,10 @@ class BusManager:
         self.healthy = False
 
     def _reopen(self, now: float) -> None:
+        # python-can logs every failed open at ERROR; one warning per outage is ours
+        can_log = logging.getLogger("can")
+        level = can_log.level
+        can_log.setLevel(logging.CRITICAL)
         try:
             self.bus = self.factory(self.settings, self.filters)
         except (OSError, can.CanError, ValueError) as exc:
@@ -246,6 +250,8 @@ class BusManager:
             self.retry_at = now + self.backoff
             self.backoff = min(self.max_s, self.backoff * 2)
             return
+        finally:
+            can_log.setLevel(level)
         self.reopens += 1
         log.debug("CAN bus %s reopened", self.name)
 
