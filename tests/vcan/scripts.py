@@ -4,13 +4,12 @@ COMMON = r"""
 # Record the bus but the flood IDs 0x7A0/0x7A1, appending (candump exits when its link goes
 # down). In the guest into its tmpfs: a hostfs write stalls the whole (single-threaded) UML
 # kernel, and with it the daemon's output; rec_stop copies the recording to $JOB.
-if [ "$GUEST" = uml ]; then RECDIR=/tmp; else RECDIR="$JOB"; fi
+if [ "$GUEST" = uml ]; then RECDIR="/tmp/$(basename "$JOB")"; mkdir -p "$RECDIR"; else RECDIR="$JOB"; fi
 rec() { candump -L "$CAN,7A0~7FE" >> "$RECDIR/rec.log" 2>> "$JOB/candump.err" & REC=$!; wait_socket $REC; }
 rec_stop() {
   kill $REC 2>/dev/null || true; wait $REC 2>/dev/null || true
   [ "$RECDIR" = "$JOB" ] || cp "$RECDIR/rec.log" "$JOB/rec.log"
 }
-# wait for N frames of one ID (hex, no 0x), at most S seconds
 now() { date +%s.%N; }
 mark() { echo "$1 $(now)" >> "$JOB/events.txt"; }  # a few lines: fine on hostfs
 # a process holds a socket (candump/the daemon is listening)
@@ -18,6 +17,7 @@ wait_socket() {
   for _ in $(seq 600); do ls -l "/proc/$1/fd" 2>/dev/null | grep -q socket && return 0; sleep 0.05; done
   echo "no socket in pid $1" >&2; return 1
 }
+# wait for N frames of one ID (hex, no 0x), at most S seconds
 frames_of() { timeout "$3" candump -n "$2" "$CAN,$1:7FF" > /dev/null; }
 start_daemon() {
   "$VBIN/tiltcan" run --interface socketcan --channel "$CAN" "$@" \

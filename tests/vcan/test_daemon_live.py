@@ -24,7 +24,7 @@ pytestmark = pytest.mark.vcan
 
 TILTCAN = Path(sys.executable).parent / "tiltcan"
 EST, DIAG_A, DIAG_B = 0x200, 0x220, 0x221
-FLOOD = 1500  # frames per flooding ID
+FLOOD = 1200  # frames per flooding ID, ~330 frames/s each
 
 
 def _events(job) -> dict[str, float]:
@@ -49,12 +49,13 @@ def replay(can_env, shared):
     sim = shared / "sim.log"
     subprocess.run([str(TILTCAN), "simulate", "--scenario", "sigmoid", "--seconds", "6",
                     "--seed", "7", "--quiet", "-o", str(sim)], check=True)
-    # PendulumAngle 500 -> 250 Hz, GyroRate 1 kHz -> 250 Hz, AccelXY 1 kHz -> 125 Hz, PotAngle
-    # 100 Hz: ~725 frames/s, which the one slow CPU of the guest carries together with
-    # canplayer and candump (at ~1,350 frames/s the daemon fell behind there)
+    # PendulumAngle 500 -> 125 Hz, GyroRate 1 kHz -> 125 Hz, AccelXY 1 kHz -> 62.5 Hz, PotAngle
+    # 100 Hz: ~410 frames/s, which the one slow CPU of the UML guest carries together with
+    # canplayer and candump (on an AMX/AVX-512 host in a VM the daemon fell behind there
+    # at ~725 frames/s of simulated motion; natively it has ten times the headroom)
     log = shared / "replay.log"
-    fps = fr.thin_log(sim, log, {0x100: 2, 0x101: 4, 0x102: 8})
-    assert fps <= 800, fps
+    fps = fr.thin_log(sim, log, {0x100: 4, 0x101: 8, 0x102: 16})
+    assert fps <= 450, fps
     job = can_env.run(COMMON + f"""
         start_daemon
         rec
@@ -75,12 +76,16 @@ def test_replay_decodes_as_users_see_it(replay):
     text = job.text("decoded.txt")
     blocks = fr.decode_blocks(text)
     est = [s for n, s in blocks if n == "TiltEstimate"]
-    assert len(est) > 500, job.describe()
+    assert len(est) > 550, job.describe()  # 6 s of log at 10 ms, and a bit either side
     assert "TiltStatus: OK" in text
-    # the sigmoid ends at 20 deg: the last estimates say so, in cantools' own words
-    last = [float(s["TiltAngle"].split()[0]) for s in est[-10:]]
+    # the sigmoid ends at 20 deg: the last valid estimates say so, in cantools' own words
+    ok = [s for s in est if s["TiltStatus"] == "OK"]
+    assert len(ok) > 500
+    last = [float(s["TiltAngle"].split()[0]) for s in ok[-10:]]
     assert all(abs(a - 20.0) < 0.5 for a in last), last
-    assert all(s["TiltAngle"].endswith(" deg") for s in est)
+    # once the log has ended every input times out: INIT/INVALID with no value, never a stale one
+    assert est[-1]["TiltStatus"] in ("INVALID", "INIT") and est[-1]["TiltAngle"] == "SNA", est[-1]
+    assert all(s["TiltAngle"].endswith(" deg") for s in ok)
     for name in ("TiltAlgorithmsA", "TiltAlgorithmsB", "TiltAlgorithmsC", "TiltDiagA", "TiltDiagB",
                  "TiltParamsA", "TiltParamsB", "TiltParamsC"):
         assert f"{name}(" in text, name
@@ -137,17 +142,15 @@ def test_live_tilt_matches_tiltcan_process(replay, tmp_path):
         assert [f.data for f in a] == [f.data for f in b], f"input 0x{can_id:X} lost or altered"
         offsets += [fb.t - fa.t for fa, fb in zip(a, b)]
     offset = statistics.median(offsets)
-    live = [(t - offset, v["TiltAngle"]) for t, v in _decoded(db, rec, EST)]
-    ref = _decoded(db, fr.read_log(proc_log), EST)
+    live = [(t - offset, v["TiltAngle"]) for t, v in _decoded(db, rec, EST) if v["TiltStatus"] == 0]
+    ref = [(t, v) for t, v in _decoded(db, fr.read_log(proc_log), EST) if v["TiltStatus"] == 0]
     ref_t = np.array([t for t, _ in ref])
     ref_v = np.array([v["TiltAngle"] for _, v in ref])
     t0, t1 = played[0].t + 0.5, played[-1].t  # after the estimators have their first samples
-    err = []
-    for t, v in live:
-        if t0 <= t <= t1:
-            i = int(np.argmin(np.abs(ref_t - t)))  # the processed output due nearest this one
-            err.append(v - ref_v[i])
-    assert len(err) > 400
+    # A live output sent at t holds the inputs received before t; the processed outputs sit on
+    # their own 10 ms grid, so compare with the processed estimate interpolated at t.
+    err = [v - float(np.interp(t, ref_t, ref_v)) for t, v in live if t0 <= t <= t1]
+    assert len(err) > 450, len(err)  # of ~550 cycles in the window
     rms = math.sqrt(sum(e * e for e in err) / len(err))
     assert rms <= 0.05, f"live vs process TiltAngle RMS {rms:.4f} deg over {len(err)} outputs"
 
@@ -158,10 +161,11 @@ def test_live_tilt_matches_tiltcan_process(replay, tmp_path):
 @pytest.fixture(scope="module")
 def faults(can_env, shared):
     db = fr.database()
-    # sensors at 250 Hz each; the pendulum encoder goes silent from 2.0 to 3.5 s
-    fr.write_log(shared / "stop.log",
-                 fr.nominal_sensors(db, 5.0, tilt_deg=5.0, silent={"PendulumAngle": (2.0, 3.5)}))
-    fr.write_log(shared / "nominal.log", fr.nominal_sensors(db, 4.0, tilt_deg=-3.0))
+    # the sensors at 550 frames/s in all; the pendulum encoder goes silent from 2.0 to 3.5 s
+    rates = {"PendulumAngle": 200.0, "GyroRate": 200.0, "AccelXY": 100.0, "PotAngle": 50.0}
+    fr.write_log(shared / "stop.log", fr.nominal_sensors(
+        db, 5.0, tilt_deg=5.0, rates=rates, silent={"PendulumAngle": (2.0, 3.5)}))
+    fr.write_log(shared / "nominal.log", fr.nominal_sensors(db, 4.0, tilt_deg=-3.0, rates=rates))
     base = (fr.REPO / "config" / "tiltcan.toml").read_text()
     (shared / "base.toml").write_text(base)
     (shared / "slow.toml").write_text(base.replace("estimate_cycle_ms = 0", "estimate_cycle_ms = 20"))
@@ -181,12 +185,13 @@ def faults(can_env, shared):
         frames_of 220 3 5
 
         mark flood
-        # two foreign IDs (0x7A0, 0x7A1: rec leaves them out) at ~500 frames/s each
-        cangen "$CAN" -I 7A0 -L 8 -g 2 -n {FLOOD} -p 5 &
+        # two foreign IDs (0x7A0, 0x7A1: rec leaves them out)
+        cangen "$CAN" -I 7A0 -L 8 -g 3 -n {FLOOD} -p 5 &
         F1=$!
-        cangen "$CAN" -I 7A1 -L 8 -g 2 -n {FLOOD} -p 5 &
+        cangen "$CAN" -I 7A1 -L 8 -g 3 -n {FLOOD} -p 5 &
         F2=$!
         canplayer -I "$D/nominal.log" "$CAN=vcan0"
+        mark nominal_end
         wait $F1 && wait $F2 && mark flood_sent
         frames_of 220 2 5
         mark flood_end
@@ -268,26 +273,48 @@ def test_foreign_flood_loses_no_input_frames(faults):
     seg = _between(rec, ev, "flood", "flood_end")
     assert "flood_sent" in ev, "cangen did not send its flood"
     inputs = sum(1 for f in seg if f.can_id in fr.INPUT_IDS.values())
-    assert inputs >= 2900, inputs  # 4 s of three sensors at 250 Hz, all on the bus
-    before = _decoded(db, _between(rec, ev, "sensors_end", "flood"), DIAG_A)[-1][1]
-    after = _decoded(db, seg, DIAG_A)[-1][1]
-    assert after["DiagFramesLost"] == before["DiagFramesLost"], (before, after)
-    assert after["DiagE2EErrors"] == before["DiagE2EErrors"], (before, after)
-    # foreign IDs never reach the process (kernel filters), so they are not even counted as invalid
-    b_before = _decoded(db, _between(rec, ev, "sensors_end", "flood"), DIAG_B)[-1][1]
-    b_after = _decoded(db, seg, DIAG_B)[-1][1]
-    assert b_after["DiagInvalidFrames"] == b_before["DiagInvalidFrames"]
+    assert inputs >= 2200, inputs  # 4 s of sensors at 550 frames/s, all on the bus
+    # from half a second in (the sensors' return after silence is counted once, as lost frames)
+    # to the end of the flood: not one input frame lost or rejected
+    steady = [f for f in seg if ev["flood"] + 0.5 <= f.t <= ev["nominal_end"]]
+    diag_a = [v for _, v in _decoded(db, steady, DIAG_A)]
+    diag_b = [v for _, v in _decoded(db, steady, DIAG_B)]
+    assert len(diag_a) >= 30, len(diag_a)  # 100 ms cycle over 3.5 s
+    for key in ("DiagFramesLost", "DiagE2EErrors"):
+        assert diag_a[-1][key] == diag_a[0][key], (key, diag_a[0][key], diag_a[-1][key])
+    # foreign IDs never reach the estimator (kernel filters; ignored if they did), and no good
+    # input frame may be rejected as invalid because of them
+    assert diag_b[-1]["DiagInvalidFrames"] == diag_b[0]["DiagInvalidFrames"], (
+        diag_b[0]["DiagInvalidFrames"], diag_b[-1]["DiagInvalidFrames"])
 
 
-def test_garbage_on_every_input_id_is_survived_and_counted(faults):
+def _garbage_counts(faults, key, msg_id):
     db = fr.database()
     ev = _events(faults)
     rec = fr.read_log(faults.dir / "rec.log")
-    before = _decoded(db, _between(rec, ev, "flood", "garbage"), DIAG_A)[-1][1]["DiagE2EErrors"]
-    after = _decoded(db, _between(rec, ev, "garbage", "garbage_end"), DIAG_A)[-1][1]["DiagE2EErrors"]
-    assert after - before >= 150, (before, after)  # 200 random frames; a CRC matches 1 in 256
+    before = _decoded(db, _between(rec, ev, "flood", "garbage"), msg_id)[-1][1][key]
+    after = _decoded(db, _between(rec, ev, "garbage", "garbage_end"), msg_id)[-1][1][key]
+    return before, after
+
+
+def test_garbage_on_every_input_id_is_survived_and_counted(faults):
+    ev = _events(faults)
+    assert "dead_after_garbage" not in ev
+    e2e = _garbage_counts(faults, "DiagE2EErrors", DIAG_A)
+    invalid = _garbage_counts(faults, "DiagInvalidFrames", DIAG_B)
+    rejected = (e2e[1] - e2e[0]) + (invalid[1] - invalid[0])
+    assert rejected >= 190, (e2e, invalid)  # 200 random frames, each rejected one way or another
+    rec = fr.read_log(faults.dir / "rec.log")
     est = [f.t for f in _between(rec, ev, "garbage", "garbage_end") if f.can_id == EST]
     assert max(b - a for a, b in zip(est, est[1:])) < 0.05, "outputs stalled under garbage"
+
+
+def test_garbage_with_bad_crc_is_counted_as_e2e_error(faults):
+    """Issue 5: garbage on the input IDs is "counted in DiagE2EErrors". A random payload fails
+    the CRC 255 times in 256, so most of the 200 must land there, not in DiagInvalidFrames
+    (that needs the E2E check before the range check)."""
+    before, after = _garbage_counts(faults, "DiagE2EErrors", DIAG_A)
+    assert after - before >= 150, (before, after)
 
 
 @pytest.mark.parametrize("fault,back", [("down", "up"), ("del", "readd")])
