@@ -20,9 +20,10 @@ def _unavailable(reason: str):
     pytest.skip(f"no real SocketCAN here: {reason}")
 
 
-def open_env(kind: str) -> canenv.CanEnv:
+def open_env(kind: str, factory=None) -> canenv.CanEnv:
+    """A started CAN environment of ``kind`` ("vcan" or "systemd"), or skip/fail saying why."""
     try:
-        env = canenv.choose(kind)
+        env = factory() if factory else canenv.choose(kind)
     except canenv.CanEnvUnavailable as exc:
         _unavailable(str(exc))
     try:

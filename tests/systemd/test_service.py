@@ -1,0 +1,140 @@
+"""The project's own systemd/tiltcan@.service under real systemd (UML guest), installed as the
+deploy docs say: venv at /opt/tiltcan, config at /etc/tiltcan, `systemctl start tiltcan@vcan0`.
+
+Guest-only deviation, and the only one: a drop-in sets PrivateUsers=no, because user
+namespaces cannot be set up inside the UML guest (status 217/USER). The shipped unit is scored
+by `systemd-analyze security` unchanged.
+"""
+
+from __future__ import annotations
+
+import re
+
+import pytest
+
+from ..vcan import frames as fr
+from ..vcan.scripts import COMMON
+
+pytestmark = [pytest.mark.systemd, pytest.mark.vcan]
+
+UNIT = "tiltcan@vcan0.service"
+
+
+@pytest.fixture(scope="module")
+def service(systemd_guest):
+    job = systemd_guest.run(COMMON + f"""
+        show() {{ systemctl show {UNIT} -p ActiveState -p SubState -p Result -p MainPID \\
+                   -p NRestarts -p ExecMainStatus -p ExecMainCode > "$JOB/$1.txt"; }}
+        prop() {{ systemctl show {UNIT} -p "$1" --value; }}
+
+        # install as a user would (docs/deploy.md); the venv is already at /opt/tiltcan
+        install -D -m 644 "$REPO/config/tiltcan.toml" /etc/tiltcan/tiltcan.toml
+        install -m 644 "$REPO/systemd/tiltcan@.service" /etc/systemd/system/
+        mkdir -p /etc/systemd/system/tiltcan@.service.d
+        # UML guest only: user namespaces fail here (217/USER)
+        printf '[Service]\\nPrivateUsers=no\\n' > /etc/systemd/system/tiltcan@.service.d/uml-guest.conf
+        systemctl daemon-reload
+
+        ip link add dev "$CAN" type vcan
+        ip link set up "$CAN"
+        systemctl start systemd-udevd
+        udevadm trigger --action=add --subsystem-match=net
+        udevadm settle --timeout=30
+        systemctl show -p ActiveState sys-subsystem-net-devices-$CAN.device > "$JOB/device.txt"
+
+        mark start
+        systemctl start {UNIT}
+        mark started
+        show after_start
+        # outputs already flowing when start returns (READY=1 comes after the first tick)
+        frames_of 200 1 2 && mark flowing_at_start
+        PID=$(prop MainPID)
+        cp /proc/$PID/status "$JOB/proc_status.txt"
+        ps -o user= -p $PID > "$JOB/user.txt"
+        rec
+        frames_of 200 200 10
+        rec_stop
+
+        # watchdog: a stalled main process is killed and restarted
+        mark stop_signal
+        kill -STOP $PID
+        for _ in $(seq 600); do
+          NEW=$(prop MainPID)
+          [ "$NEW" != "$PID" ] && [ "$NEW" != 0 ] && [ "$(prop ActiveState)" = active ] && break
+          sleep 0.05
+        done
+        mark restarted
+        show after_watchdog
+        frames_of 200 5 5 && mark flowing_after_restart
+
+        systemctl stop {UNIT}
+        mark stopped
+        show after_stop
+        journalctl -u {UNIT} --no-pager -o short-monotonic > "$JOB/journal.txt" 2>&1 || true
+        systemd-analyze security --offline=true --no-pager /etc/systemd/system/tiltcan@.service \\
+            > "$JOB/security.txt" 2>&1 || true
+    """, timeout=400, name="service")
+    return job
+
+
+def _props(job, name) -> dict[str, str]:
+    out = {}
+    for line in job.text(f"{name}.txt").splitlines():
+        k, _, v = line.partition("=")
+        out[k] = v
+    return out
+
+
+def _events(job) -> dict[str, float]:
+    return {ln.split()[0]: float(ln.split()[1]) for ln in job.text("events.txt").splitlines()}
+
+
+def test_device_unit_exists(service):
+    assert "ActiveState=active" in service.text("device.txt"), service.describe()
+
+
+def test_start_returns_after_ready_with_outputs_flowing(service):
+    p = _props(service, "after_start")
+    assert p["ActiveState"] == "active" and p["SubState"] == "running", (p, service.describe())
+    ev = _events(service)
+    assert "flowing_at_start" in ev, service.describe()
+    assert ev["flowing_at_start"] - ev["started"] < 2.0
+
+
+def test_runs_as_a_dynamic_user_without_capabilities(service):
+    status = service.text("proc_status.txt")
+    uid = int(re.search(r"^Uid:\s+(\d+)", status, re.M).group(1))
+    assert 61184 <= uid <= 65519, uid  # systemd's DynamicUser= range
+    cap_eff = re.search(r"^CapEff:\s+([0-9a-f]+)", status, re.M).group(1)
+    assert int(cap_eff, 16) == 0, cap_eff
+    assert re.search(r"^NoNewPrivs:\s+1", status, re.M)
+    assert service.text("user.txt").strip() not in ("", "root")
+
+
+def test_outputs_flow_with_e2e_at_cycle_time(service):
+    rec = fr.read_log(service.dir / "rec.log")
+    est = [f for f in rec if f.can_id == 0x200]
+    assert len(est) >= 200
+    assert all(fr.e2e_ok(f.can_id, f.data) for f in rec)
+    assert abs(fr.median_period(rec, 0x200) - 0.010) <= 0.0001
+
+
+def test_watchdog_restarts_a_stopped_main_process(service):
+    before, after = _props(service, "after_start"), _props(service, "after_watchdog")
+    assert after["MainPID"] != before["MainPID"], (before, after)
+    assert after["ActiveState"] == "active", after
+    assert int(after["NRestarts"]) == int(before["NRestarts"]) + 1, (before, after)
+    assert "flowing_after_restart" in _events(service)
+    assert "Watchdog timeout" in service.text("journal.txt")
+
+
+def test_stop_is_a_success(service):
+    p = _props(service, "after_stop")
+    assert p["ActiveState"] == "inactive" and p["Result"] == "success", p
+
+
+def test_security_score_at_most_2(service):
+    text = service.text("security.txt")
+    m = re.search(r"Overall exposure level for \S+: (\d+\.\d+)", text)
+    assert m, text[-2000:]
+    assert float(m.group(1)) <= 2.0, m.group(0)
