@@ -33,6 +33,9 @@ TARGET = 0.10  # of one core
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=10.0)
+    ap.add_argument("--pre-drain-ms", type=float, default=None,
+                    help="also read the frames this long before each deadline (the scheduler's drain_s; "
+                         "default: the daemon's)")
     args = ap.parse_args()
 
     codec = Codec()
@@ -41,6 +44,8 @@ def main() -> int:
     channel = f"bench-live-{os.getpid()}"
     settings = load_settings(overrides={"bus.interface": "virtual", "bus.channel": channel, "daemon.log_level": "warning"})
     daemon = Daemon(settings)
+    if args.pre_drain_ms is not None:
+        daemon.scheduler.drain_s = args.pre_drain_ms / 1000.0
     result: dict[str, int] = {}
     thread = threading.Thread(target=lambda: result.setdefault("code", daemon.run()), name="tiltcan-run")
     thread.start()
@@ -63,7 +68,7 @@ def main() -> int:
     player = can.Bus(interface="virtual", channel=channel, preserve_timestamps=True)
 
     cpu0, wall0 = time.clock_gettime(clock_id), time.monotonic()
-    replay = play(player, frames[: int(3000 * args.seconds)], stamp=True)
+    replay = play(player, frames[: int(3000 * args.seconds)], stamp=True, batch_s=0.002)
     cpu1, wall1 = time.clock_gettime(clock_id), time.monotonic()
     daemon.request_stop()
     thread.join(5.0)
@@ -87,7 +92,7 @@ def main() -> int:
         print(f"{msg.name:16s} cycle {msg.cycle_time:4d} ms: median {np.median(gaps) * 1e3:8.3f} ms, "
               f"p99 |dev| {np.percentile(np.abs(gaps - nominal), 99) * 1e3:6.3f} ms ({times.size} frames)")
     c = daemon.pipeline.counters
-    print(f"late ticks (> {settings.daemon.overrun_ms} ms): {daemon.scheduler.total_overruns}; "
+    print(f"pre-drain {daemon.scheduler.drain_s * 1e3:g} ms; late ticks (> {settings.daemon.overrun_ms} ms): {daemon.scheduler.total_overruns}; "
           f"inputs used {c.inputs_used}, e2e errors {c.e2e_errors}, lost {c.frames_lost}; "
           f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} CPUs")
     return 0 if result.get("code") == 0 else 1

@@ -99,3 +99,24 @@ def test_timebase_maps_wall_stamps_and_survives_steps() -> None:
     tb.update()
     assert tb.to_monotonic(clock.wall()) == pytest.approx(10.5)
     assert tb.fixups == 1
+
+
+def test_pre_drain_before_long_waits_and_a_drain_at_every_deadline() -> None:
+    clock, p = JitterClock(0.0), FakePipeline()
+    sched = Scheduler(p, clock, late_s=0.005, drain_s=0.001)
+    drains: list[float] = []
+    ticks: list[float] = []
+    while clock.t < 0.2:
+        if sched.step(lambda: drains.append(round(clock.t, 9))):
+            ticks.append(round(clock.t, 9))
+    assert set(ticks) <= set(drains)  # a drain right at each tick's deadline
+    early = sorted(set(drains) - set(ticks))
+    assert early and all(round((t + 0.001) / 0.010, 6).is_integer() for t in early)  # 1 ms before each
+    assert sched.total_overruns == 0
+    # without it: one drain per tick, nothing in between
+    clock, p = JitterClock(0.0), FakePipeline()
+    sched = Scheduler(p, clock, late_s=0.005)
+    drains.clear()
+    while clock.t < 0.2:
+        sched.step(lambda: drains.append(clock.t))
+    assert len(drains) == sched.total_ticks

@@ -33,6 +33,7 @@ def play(
     stop: threading.Event | None = None,
     lead_s: float = 0.0,
     stamp: bool = False,
+    batch_s: float = 0.0,
 ) -> ReplayResult:
     """Send ``frames`` (sorted by timestamp) in real time; returns what happened.
 
@@ -41,6 +42,9 @@ def play(
     would stamp it on arrival; with python-can's virtual bus opened with
     ``preserve_timestamps=True`` the receiver then sees timestamps free of this
     sender's scheduling jitter (in one process, threads share the GIL).
+    ``batch_s`` > 0 (with ``stamp``) wakes at most that often and sends every frame
+    due by then, as a kernel delivers what it buffered: fewer wake-ups for a sender
+    sharing a process with the receiver. Frames are never sent before they are due.
     """
     clock = clock or SystemClock()
     result = ReplayResult()
@@ -48,6 +52,7 @@ def play(
     start = clock.monotonic() + lead_s
     result.start_mono = start
     result.start_wall = clock.wall() + lead_s
+    last_wake = -float("inf")
     for msg in frames:
         if stop is not None and stop.is_set():
             break
@@ -57,7 +62,9 @@ def play(
         due = start + (msg.timestamp - t_first) / speed
         if stamp:
             msg.timestamp = result.start_wall + (due - start)
-        clock.sleep_until(due)
+        if due > clock.monotonic():
+            clock.sleep_until(max(due, last_wake + batch_s))
+            last_wake = clock.monotonic()
         late = clock.monotonic() - due
         if late > result.max_late_s:
             result.max_late_s = late

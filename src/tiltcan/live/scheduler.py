@@ -46,10 +46,11 @@ class Scheduler:
     anchors the schedule and is never counted late.
     """
 
-    def __init__(self, schedule: Schedule, clock: Clock, late_s: float) -> None:
+    def __init__(self, schedule: Schedule, clock: Clock, late_s: float, drain_s: float = 0.0) -> None:
         self.schedule = schedule
         self.clock = clock
         self.late_s = late_s
+        self.drain_s = drain_s  # also drain this long before a deadline (0: at deadlines only)
         self.started = False
         self.total_ticks = 0
         self.total_overruns = 0
@@ -81,16 +82,26 @@ class Scheduler:
             stats.overruns += 1
         return out
 
-    def step(self, before_tick: Callable[[], None] | None = None) -> list[can.Message]:
+    def step(self, drain: Callable[[], None] | None = None) -> list[can.Message]:
         """One turn: sleep until the next absolute deadline (``clock.sleep_until``),
-        run ``before_tick`` (the daemon drains the frames received meanwhile, so the
-        tick sees every frame stamped up to now), then tick. Returns the frames the
-        tick produced (none if the clock was not yet at the deadline).
+        run ``drain`` (the daemon handles the frames received meanwhile, so the tick
+        sees every frame stamped up to now), then tick. Returns the frames the tick
+        produced (none if the clock was not yet at the deadline).
+
+        With ``drain_s`` > 0, a wait longer than twice that also drains ``drain_s``
+        before the deadline, so the frames left to handle at the deadline (which
+        delay the tick) are those of about ``drain_s`` only: ticks start on time
+        whatever the gap since the last one, for one extra wake-up per long wait.
         """
-        self.clock.sleep_until(self.next_deadline())
-        if before_tick is not None:
-            before_tick()
-        out = self.poll(self.clock.monotonic())
+        clock = self.clock
+        deadline = self.next_deadline()
+        if drain is not None and self.drain_s > 0 and deadline - clock.monotonic() > 2 * self.drain_s:
+            clock.sleep_until(deadline - self.drain_s)
+            drain()
+        clock.sleep_until(deadline)
+        if drain is not None:
+            drain()
+        out = self.poll(clock.monotonic())
         return out if out is not None else []
 
     def take_stats(self) -> TickStats:
