@@ -1,9 +1,9 @@
 """The live loop: bus in, pipeline, fixed-rate outputs, systemd integration.
 
 One thread. Each turn sleeps until the next output deadline, handles the frames
-received meanwhile, runs the tick and sends its frames. Frames' kernel timestamps are mapped into the
-monotonic time base the scheduler uses (:class:`~tiltcan.live.clock.TimeBase`), so
-the pipeline sees one clock. Bus faults are the :class:`BusManager`'s; anything
+received meanwhile, runs the tick and sends its frames. Frames' kernel timestamps
+are mapped into the monotonic time base the scheduler uses
+(:class:`~tiltcan.live.clock.TimeBase`), so the pipeline sees one clock. Bus faults are the :class:`BusManager`'s; anything
 unexpected is logged (rate-limited), counted, and survived, unless every turn has
 failed for ``daemon.fatal_after_s``, when :meth:`Daemon.run` returns 1.
 """
