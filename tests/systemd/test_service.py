@@ -15,7 +15,8 @@ import pytest
 from ..vcan import frames as fr
 from ..vcan.scripts import COMMON
 
-pytestmark = [pytest.mark.systemd, pytest.mark.vcan]
+# the module's guest boots in the first test: allow for it
+pytestmark = [pytest.mark.systemd, pytest.mark.vcan, pytest.mark.timeout(900)]
 
 UNIT = "tiltcan@vcan0.service"
 

@@ -267,6 +267,9 @@ import json, os, signal, subprocess, sys, time
 xch = sys.argv[1]
 jobs = os.path.join(xch, "jobs")
 seen = set()
+# if the host side dies without a shutdown job, the guest powers itself off after this
+IDLE_LIMIT_S = float(os.environ.get("TILTCAN_GUEST_IDLE_S", "900"))
+last = time.monotonic()
 
 
 def put(path, data):
@@ -311,6 +314,12 @@ while True:
             pass
         put(os.path.join(jobs, n[: -len(".job.json")] + ".done.json"),
             {"rc": rc, "timed_out": timed_out, "elapsed": time.monotonic() - t0})
+        last = time.monotonic()
+    if time.monotonic() - last > IDLE_LIMIT_S:
+        sys.stderr.write("agent: no job for %.0f s, shutting down\n" % IDLE_LIMIT_S)
+        if os.path.exists("/run/systemd/system"):
+            os.execv("/bin/systemctl", ["/bin/systemctl", "poweroff", "-ff"])
+        sys.exit(3)
     time.sleep(0.05)
 '''
 

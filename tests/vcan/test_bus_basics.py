@@ -7,7 +7,8 @@ import pytest
 
 from . import frames as fr
 
-pytestmark = pytest.mark.vcan
+# the module's guest boots in the first test: allow for it
+pytestmark = [pytest.mark.vcan, pytest.mark.timeout(900)]
 
 
 def test_candump_records_what_cansend_sends(can_env):

@@ -20,7 +20,8 @@ import pytest
 from . import frames as fr
 from .scripts import COMMON
 
-pytestmark = pytest.mark.vcan
+# the module's guest boots in the first test: allow for it
+pytestmark = [pytest.mark.vcan, pytest.mark.timeout(900)]
 
 TILTCAN = Path(sys.executable).parent / "tiltcan"
 EST, DIAG_A, DIAG_B = 0x200, 0x220, 0x221
