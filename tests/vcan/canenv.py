@@ -192,7 +192,7 @@ class CanEnv:
         return self._n, job
 
     def script_env(self, job: Path) -> dict[str, str]:
-        return {
+        env = {
             "CAN": self.channel,
             "JOB": str(job),
             "REPO": str(REPO),
@@ -201,6 +201,11 @@ class CanEnv:
             "OPENBLAS_NUM_THREADS": "1",
             "PYTHONUNBUFFERED": "1",
         }
+        # a folder put on the scripts' PYTHONPATH, e.g. with a sitecustomize.py that breaks a
+        # behaviour on purpose, to see the test that names it fail (docs/testing.md)
+        if os.environ.get("TILTCAN_GUEST_PYTHONPATH"):
+            env["PYTHONPATH"] = os.environ["TILTCAN_GUEST_PYTHONPATH"]
+        return env
 
     def start(self) -> None:  # pragma: no cover - overridden
         raise NotImplementedError
