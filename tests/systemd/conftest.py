@@ -7,6 +7,7 @@ import hashlib
 import os
 import shutil
 import subprocess
+import time
 from pathlib import Path
 
 import pytest
@@ -51,8 +52,9 @@ def opt_tiltcan_venv() -> Path:
             data = script.read_bytes()
             if data.startswith(old):
                 script.write_bytes(b"#!/opt/tiltcan/bin/python" + data[len(old):])
+    # venvs of older sources (an hour old: another run may still have one mounted)
     for stale in canenv.STATE.glob("opt-tiltcan-*"):
-        if stale != build and not stale.name.startswith("opt-tiltcan-build-"):
+        if stale != build and time.time() - stale.stat().st_mtime > 3600:
             shutil.rmtree(stale, ignore_errors=True)
     os.rename(build, final)
     return final

@@ -106,6 +106,16 @@ def test_every_output_at_its_cycle_time(replay):
     assert not bad, bad
 
 
+def test_estimate_period_p99_within_ten_percent(replay):
+    """Issue 4, acceptance 3: on vcan the TiltEstimate period's p99 is within 10 %."""
+    job, _ = replay
+    ev = _events(job)
+    ts = np.array([f.t for f in fr.read_log(job.dir / "rec.log")
+                   if f.can_id == EST and ev["play"] <= f.t <= ev["played"]])
+    p99 = float(np.percentile(np.diff(ts), 99))
+    assert abs(p99 - 0.010) <= 0.001, f"p99 {p99 * 1000:.2f} ms over {len(ts)} periods"
+
+
 def test_e2e_valid_on_every_output_frame(replay):
     job, _ = replay
     db = fr.database()
