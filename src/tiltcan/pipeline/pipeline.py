@@ -62,6 +62,9 @@ class Pipeline:
             self.codec.message(msg).frame_id: name for name, msg in INPUT_MESSAGE.items()
         }
         self.input_ids = frozenset(self._input_of_id)
+        sinks = {"pendulum": self._to_pendulum, "gyro": self._to_gyro, "accel": self._to_accel, "pot": self._to_pot}
+        # Per input ID: (input name, its state, where its values go), one lookup per frame.
+        self._routes = {fid: (n, self.inputs[n], sinks[n]) for fid, n in self._input_of_id.items()}
         self.schedule = OutputSchedule(self._periods(settings))
         self._builders: dict[str, Callable[[Estimates], dict[str, object]]] = {}
         for name in (s.name for s in self.schedule.slots):
@@ -108,20 +111,25 @@ class Pipeline:
 
     def feed(self, msg: can.Message) -> None:
         """Take one received frame; bad frames are counted, never raised."""
-        self.counters.frames_in += 1
+        counters = self.counters
+        counters.frames_in += 1
         if msg.is_error_frame:
             self.note_bus_error(msg)
             return
-        name = self._input_of_id.get(msg.arbitration_id)
-        if name is None or msg.is_extended_id:
-            self.counters.ignored_frames += 1
+        route = self._routes.get(msg.arbitration_id)
+        if route is None or msg.is_extended_id:
+            counters.ignored_frames += 1
             return
+        name, state, sink = route
         t = msg.timestamp
         if not math.isfinite(t):
             self._reject("invalid_frames", f"{name}: timestamp not finite")
             return
-        self.schedule.start(t)
-        state = self.inputs[name]
+        if state.frames and t < state.last_time:
+            self._reject("invalid_frames", f"{name}: timestamp went back")
+            return
+        if self.schedule.started is None:
+            self.schedule.start(t)
         try:
             decoded = self.codec.decode(msg)
         except FrameError as exc:
@@ -136,21 +144,22 @@ class Pipeline:
                 if result.verdict is CounterVerdict.REPEATED or result.verdict is CounterVerdict.INVALID:
                     self._reject("e2e_errors", f"{name}: counter {result.verdict.value}")
                     return
-                self.counters.frames_lost += result.lost
-        if state.seen and t < state.last_time:
-            self._reject("invalid_frames", f"{name}: timestamp went back")
-            return
+                counters.frames_lost += result.lost
         state.accept(t)
-        self.counters.inputs_used += 1
-        v = decoded.values
-        if name == "pendulum":
-            self.bank.on_pendulum(t, v["PendulumAngle"])
-        elif name == "gyro":
-            self.bank.on_gyro(t, v["GyroRate"])
-        elif name == "accel":
-            self.bank.on_accel(t, v["AccelX"], v["AccelY"])
-        else:
-            self.last_pot = v["PotAngle"]
+        counters.inputs_used += 1
+        sink(t, decoded.values)
+
+    def _to_pendulum(self, t: float, v: dict[str, float]) -> None:
+        self.bank.on_pendulum(t, v["PendulumAngle"])
+
+    def _to_gyro(self, t: float, v: dict[str, float]) -> None:
+        self.bank.on_gyro(t, v["GyroRate"])
+
+    def _to_accel(self, t: float, v: dict[str, float]) -> None:
+        self.bank.on_accel(t, v["AccelX"], v["AccelY"])
+
+    def _to_pot(self, t: float, v: dict[str, float]) -> None:
+        self.last_pot = v["PotAngle"]
 
     # -- bus events from the live loop -----------------------------------------------
 

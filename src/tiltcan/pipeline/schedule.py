@@ -5,26 +5,34 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-STAGGER_S = 0.001  # messages start 1 ms apart so their frames do not all share an instant
-
 
 @dataclass
 class Slot:
+    """One output message: due at ``anchor + k * period`` (exact multiples, no drift)."""
+
     name: str
     period: float
-    offset: float
-    due: float = math.nan
+    anchor: float = math.nan
+    k: int = 0
+
+    @property
+    def due(self) -> float:
+        return self.anchor + self.k * self.period
 
 
 class OutputSchedule:
-    """Absolute due times ``t0 + offset + k * period``; never bunched.
+    """Absolute due times ``t0 + k * period``; never bunched.
 
-    A caller late by several periods gets each message once, and the message's next
-    due time is the first one after ``now`` (the skipped cycles are reported).
+    Every message starts at ``t0``, so messages whose cycles coincide are due at the
+    same instant and one tick (one wake-up of the live loop) sends them back to back.
+    Due times are computed as multiples of the period, not by repeated addition, so
+    they do not drift over days of running. A caller late by several periods gets
+    each message once, and its next due time is the first one after ``now`` (the
+    skipped cycles are counted in ``skipped``).
     """
 
     def __init__(self, periods: dict[str, float]) -> None:
-        self.slots = [Slot(n, p, i * STAGGER_S) for i, (n, p) in enumerate(periods.items())]
+        self.slots = [Slot(n, p) for n, p in periods.items()]
         self.started: float | None = None
         self.skipped = 0
         self._next = math.inf  # earliest due time, kept current by every change
@@ -33,13 +41,16 @@ class OutputSchedule:
         if self.started is None:
             self.started = t0
             for slot in self.slots:
-                slot.due = t0 + slot.offset
-            self._next = min(slot.due for slot in self.slots)
+                slot.anchor, slot.k = t0, 0
+            self._next = t0
 
     def set_periods(self, periods: dict[str, float]) -> None:
-        """New cycle times; the next due time of each message is kept."""
+        """New cycle times; each message's next due time is kept and the new cycle starts there."""
         for slot in self.slots:
-            slot.period = periods.get(slot.name, slot.period)
+            period = periods.get(slot.name, slot.period)
+            if period != slot.period and self.started is not None:
+                slot.anchor, slot.k = slot.due, 0
+            slot.period = period
 
     def next_due(self) -> float:
         return self._next
@@ -48,13 +59,14 @@ class OutputSchedule:
         """(due time, message) of every message due at or before ``now``, by time."""
         due = []
         for slot in self.slots:
-            if slot.due <= now:
-                due.append((slot.due, slot.name))
-                slot.due += slot.period
+            t = slot.due
+            if t <= now:
+                due.append((t, slot.name))
+                slot.k += 1
                 if slot.due <= now:  # late by more than a period: skip, don't bunch
                     missed = math.floor((now - slot.due) / slot.period) + 1
                     self.skipped += missed
-                    slot.due += missed * slot.period
+                    slot.k += missed
         due.sort()
         self._next = min(slot.due for slot in self.slots)
         return due

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 import re
 from dataclasses import dataclass
+from typing import NamedTuple
 from pathlib import Path
 
 import can
@@ -16,8 +17,7 @@ from tiltcan.resources import dbc_path
 from tiltcan.wire import contract, e2e
 
 
-@dataclass(frozen=True, slots=True)
-class Decoded:
+class Decoded(NamedTuple):
     """One decoded frame: physical values; ``crc_ok``/``counter`` None without E2E."""
 
     name: str
@@ -96,6 +96,17 @@ class Codec:
             for name, lims in self._limits.items()
         }
         self._counters: dict[str, int] = {}
+        # Per frame ID, what decode needs, looked up once per frame.
+        self._decoders = {
+            m.frame_id: (
+                m,
+                m.decode if m.is_multiplexed() else m.decode_simple,  # simple: no multiplexer to resolve
+                m.length,
+                self._checked[m.name],
+                self._e2e[m.name][0] is not None,
+            )
+            for m in self.db.messages
+        }
 
     @staticmethod
     def _signal_limits(message: Message) -> tuple[_SignalLimits, ...]:
@@ -142,29 +153,30 @@ class Codec:
             raise FrameError("remote frame", fid)
         if msg.is_extended_id:
             raise FrameError("extended (29-bit) ID", fid)
-        message = self._by_id.get(fid)
-        if message is None:
+        decoder = self._decoders.get(fid)
+        if decoder is None:
             raise FrameError("unknown ID", fid)
-        data = bytes(msg.data)
-        if len(data) != message.length:
-            raise FrameError(f"DLC {len(data)}, {message.name} has {message.length}", fid)
+        message, decode, length, checked, protected = decoder
+        data = msg.data
+        if len(data) != length:
+            raise FrameError(f"DLC {len(data)}, {message.name} has {length}", fid)
         try:
-            values = message.decode(data, decode_choices=False, scaling=True)
+            values = decode(data, decode_choices=False, scaling=True)
         except Exception as exc:  # cantools' decode errors have no common base
             raise FrameError(f"undecodable {message.name}: {exc}", fid) from exc
-        for lim in self._checked[message.name]:
+        for lim in checked:
             v = values[lim.name]
             if v == lim.sna:
                 if check_values:
                     raise FrameError(f"{lim.name} is {contract.SNA}", fid)
                 values[lim.name] = math.nan
-                continue
-            if check_values and not lim.minimum <= v <= lim.maximum:
+            elif check_values and not lim.minimum <= v <= lim.maximum:
                 raise FrameError(f"{lim.name}={v:g} outside [{lim.minimum:g}, {lim.maximum:g}]", fid)
-        crc_name, counter_name = self._e2e[message.name]
-        if crc_name is None:
+        if not protected:
             return Decoded(message.name, values, None, None)
-        return Decoded(message.name, values, e2e.counter_of(data), e2e.crc_ok(fid, data))
+        work = bytearray(data)
+        e2e.protect(fid, work)  # the CRC the frame should carry, in work[0]
+        return Decoded(message.name, values, data[1] & 0x0F, work[0] == data[0])
 
     # -- outputs ----------------------------------------------------------------
 
@@ -210,7 +222,9 @@ class Codec:
         if crc_name is not None:
             values[crc_name] = 0
         try:
-            data = bytearray(message.encode(values, strict=True, padding=False))
+            # _sanitise has put every value inside the DBC range (or made it SNA), so
+            # cantools' own range assertion (strict=True) would only repeat that check.
+            data = bytearray(message.encode(values, strict=False, padding=False))
         except Exception as exc:  # cantools' encode errors have no common base
             raise FrameError(f"cannot encode {name}: {exc}", message.frame_id) from exc
         if crc_name is not None:

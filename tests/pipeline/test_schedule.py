@@ -1,0 +1,37 @@
+"""The output schedule: exact multiples of the period, no drift, no bunching."""
+
+import math
+
+from tiltcan.pipeline.schedule import OutputSchedule
+
+
+def test_due_times_do_not_drift_over_ten_million_cycles():
+    s = OutputSchedule({"A": 0.01})
+    s.start(1_700_000_000.0)  # a wall-clock-sized t0, where rounding bites first
+    slot = s.slots[0]
+    slot.k = 10_000_000 - 1  # as if it had run for ~28 hours
+    (t, name), = s.take_due(slot.due)
+    assert t == 1_700_000_000.0 + (10_000_000 - 1) * 0.01
+    accumulated = 1_700_000_000.0
+    for _ in range(100_000):
+        accumulated += 0.01
+    exact = 1_700_000_000.0 + 100_000 * 0.01
+    assert abs(accumulated - exact) > 1e-6  # what repeated addition would have cost
+
+
+def test_coinciding_cycles_are_due_together_and_in_order():
+    s = OutputSchedule({"E": 0.01, "A": 0.02, "D": 0.1})
+    s.start(0.0)
+    assert [n for _, n in s.take_due(0.0)] == ["A", "D", "E"]  # sorted by time, then name
+    assert [n for _, n in s.take_due(0.01)] == ["E"]
+    assert sorted(n for _, n in s.take_due(0.02)) == ["A", "E"]
+
+
+def test_period_change_keeps_the_next_due_time():
+    s = OutputSchedule({"E": 0.01})
+    s.start(0.0)
+    s.take_due(0.0)
+    s.set_periods({"E": 0.05})
+    assert s.next_due() == 0.01
+    s.take_due(0.01)
+    assert s.next_due() == 0.01 + 0.05
