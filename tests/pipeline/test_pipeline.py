@@ -158,3 +158,19 @@ def test_random_frames_never_raise_and_are_all_counted(frames):
     c = p.counters
     assert c.frames_in == len(frames)
     assert c.frames_in == c.inputs_used + c.e2e_errors + c.invalid_frames + c.ignored_frames + c.bus_errors
+
+
+def test_garbage_on_input_ids_counts_as_e2e_errors():
+    """Like `cangen -L 8` on every input ID: a random payload fails the CRC (255 in
+    256), so it is an E2E error before anyone looks at its values."""
+    import random
+
+    rng = random.Random(7)
+    p = Pipeline(load_settings())
+    n = 400
+    for i in range(n):
+        data = bytes(rng.randrange(256) for _ in range(8))
+        p.feed(can.Message(timestamp=i * 0.001, arbitration_id=0x100 + i % 4, is_extended_id=False, data=data))
+    c = p.counters
+    assert c.e2e_errors >= 0.97 * n
+    assert c.e2e_errors + c.invalid_frames + c.inputs_used == n

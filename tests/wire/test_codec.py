@@ -132,15 +132,30 @@ def test_non_finite_estimates_are_sent_as_sna_and_out_of_range_clamped():
     assert int.from_bytes(msg.data[5:8], "little", signed=True) * 0.001 == pytest.approx(2000.0)
 
 
+def _protected(fid: int, body: bytes) -> bytes:
+    return bytes([reference_crc(fid, body)]) + body
+
+
 @pytest.mark.parametrize("data, reason", [
     (b"\x00" * 5, "DLC 5"),
-    (bytes.fromhex("00 00 00 00 80 00 00 00"), "is SNA"),
-    (bytes.fromhex("00 00 40 42 0F 00 00 00"), "outside"),  # 1000 deg
+    (_protected(0x100, bytes.fromhex("00 00 00 80 00 00 00")), "is SNA"),
+    (_protected(0x100, bytes.fromhex("00 40 42 0F 00 00 00")), "outside"),  # 1000 deg
 ])
 def test_decode_rejects_with_a_reason(data, reason):
     codec = Codec(DBC)
     with pytest.raises(FrameError, match=reason):
         codec.decode(can.Message(arbitration_id=0x100, is_extended_id=False, data=data))
+
+
+def test_e2e_is_judged_before_the_values():
+    """Garbage (wrong CRC, absurd value) is an E2E failure, not a range error; with
+    E2E not verified (a sensor without E2E) the same values are range-checked."""
+    codec = Codec(DBC)
+    garbage = can.Message(arbitration_id=0x100, is_extended_id=False, data=bytes.fromhex("00 00 00 40 42 0F 00 00"))
+    decoded = codec.decode(garbage)
+    assert decoded.crc_ok is False and decoded.values == {}
+    with pytest.raises(FrameError, match="outside"):
+        codec.decode(garbage, verify_e2e=False)
 
 
 def test_decode_rejects_unknown_extended_and_remote():

@@ -130,12 +130,13 @@ class Pipeline:
             return
         if self.schedule.started is None:
             self.schedule.start(t)
+        e2e_on = state.settings.e2e
         try:
-            decoded = self.codec.decode(msg)
+            decoded = self.codec.decode(msg, verify_e2e=e2e_on)  # shape, then E2E, then values
         except FrameError as exc:
             self._reject("invalid_frames", f"{name}: {exc.reason.split(':')[0]}")
             return
-        if state.settings.e2e:
+        if e2e_on:
             if decoded.crc_ok is False:
                 self._reject("e2e_errors", f"{name}: bad CRC")
                 return

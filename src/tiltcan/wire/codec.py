@@ -140,11 +140,15 @@ class Codec:
 
     # -- inputs -----------------------------------------------------------------
 
-    def decode(self, msg: can.Message, check_values: bool = True) -> Decoded:
+    def decode(self, msg: can.Message, check_values: bool = True, verify_e2e: bool = True) -> Decoded:
         """Decode one received frame; raises FrameError saying why it is unusable.
 
-        With ``check_values`` (inputs), SNA and out-of-range values are errors; without
-        it (reading outputs back), an SNA value is returned as ``math.nan``.
+        Order, as a receiver must: the frame's shape (ID, DLC), then E2E, then the
+        values. With ``verify_e2e``, a protected frame whose CRC is wrong comes back
+        with ``crc_ok=False`` and no values (a garbage payload says nothing about
+        range); without it no CRC is computed (``crc_ok`` None). With
+        ``check_values`` (inputs), SNA and out-of-range values are errors; without it
+        (reading outputs back), an SNA value is returned as ``math.nan``.
         """
         fid = msg.arbitration_id
         if msg.is_error_frame:
@@ -160,6 +164,15 @@ class Codec:
         data = msg.data
         if len(data) != length:
             raise FrameError(f"DLC {len(data)}, {message.name} has {length}", fid)
+        counter = crc_ok = None
+        if protected:
+            counter = data[1] & 0x0F
+            if verify_e2e:
+                work = bytearray(data)
+                e2e.protect(fid, work)  # the CRC the frame should carry, in work[0]
+                crc_ok = work[0] == data[0]
+                if not crc_ok:
+                    return Decoded(message.name, {}, counter, False)
         try:
             values = decode(data, decode_choices=False, scaling=True)
         except Exception as exc:  # cantools' decode errors have no common base
@@ -172,11 +185,7 @@ class Codec:
                 values[lim.name] = math.nan
             elif check_values and not lim.minimum <= v <= lim.maximum:
                 raise FrameError(f"{lim.name}={v:g} outside [{lim.minimum:g}, {lim.maximum:g}]", fid)
-        if not protected:
-            return Decoded(message.name, values, None, None)
-        work = bytearray(data)
-        e2e.protect(fid, work)  # the CRC the frame should carry, in work[0]
-        return Decoded(message.name, values, data[1] & 0x0F, work[0] == data[0])
+        return Decoded(message.name, values, counter, crc_ok)
 
     # -- outputs ----------------------------------------------------------------
 
