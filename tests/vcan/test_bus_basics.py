@@ -55,3 +55,33 @@ def test_canplayer_replays_a_python_can_log_and_cantools_decodes_it(can_env, sha
     assert len(blocks) == len(frames)
     counters = [int(s["PendulumAngleCounter"]) for n, s in blocks if n == "PendulumAngle"]
     assert counters == [i % 15 for i in range(40)]
+
+
+def test_canplayer_replays_a_tiltcan_simulate_log_unchanged(can_env, shared):
+    """Issue 3, acceptance 3: the simulator's own .log (not a re-written one) replays
+    with canplayer and decodes with `python -m cantools decode`. canplayer -g 2 paces
+    the frames 2 ms apart (500 frames/s, well inside what the guest carries) instead
+    of at the log's own rate; what is replayed is the file as `tiltcan simulate` wrote it."""
+    import subprocess
+    import sys
+
+    log = shared / "simulated.log"
+    subprocess.run([sys.executable, "-m", "tiltcan", "simulate", "--scenario", "sigmoid",
+                    "--seconds", "0.25", "--seed", "4", "--no-truth", "--quiet", "-o", str(log)],
+                   check=True, timeout=120)
+    sent = fr.read_log(log)
+    assert len(sent) > 300
+    r = can_env.run(f"""
+        candump -L "$CAN" > "$JOB/rec.log" &
+        for i in $(seq 200); do ls -l /proc/$!/fd | grep -q socket && break; sleep 0.05; done
+        canplayer -g 2 -I {log} "$CAN=vcan0"
+        for i in $(seq 400); do [ "$(wc -l < "$JOB/rec.log")" -ge {len(sent)} ] && break; sleep 0.05; done
+        kill %1
+        "$VBIN/python" -m cantools decode --single-line "$REPO/dbc/tiltcan.dbc" < "$JOB/rec.log" > "$JOB/decoded.txt"
+    """, timeout=180, name="canplayer-sim")
+    r.check()
+    rec = fr.read_log(r.dir / "rec.log")
+    assert [(f.can_id, f.data) for f in rec] == [(f.can_id, f.data) for f in sent], r.describe()
+    assert all(fr.e2e_ok(f.can_id, f.data) for f in rec)
+    names = {n for n, _ in fr.decode_blocks(r.text("decoded.txt"))}
+    assert {"PendulumAngle", "GyroRate", "AccelXY", "PotAngle"} <= names

@@ -76,3 +76,16 @@ def test_tracker_counts_whole_laps_from_elapsed_time():
     t.update(7)
     result = t.update(7, frames_elapsed=15.0)
     assert result.verdict is CounterVerdict.JUMP and result.lost == 14
+
+
+def test_crc_ok_agrees_with_the_reference_on_random_frames_and_any_counter():
+    import random
+
+    rng = random.Random(5)
+    for _ in range(3000):
+        can_id = rng.randrange(0x800)
+        body = bytes(rng.randrange(256) for _ in range(7))  # counter nibble 0..15, 15 included
+        good = bytes([reference_crc(can_id, body)]) + body
+        wrong = bytes([good[0] ^ (1 + rng.randrange(255))]) + body
+        for kind in (bytes, bytearray):
+            assert e2e.crc_ok(can_id, kind(good)) and not e2e.crc_ok(can_id, kind(wrong))

@@ -44,12 +44,6 @@ class InputState:
             return self.default_deadline
         return DEADLINE_PERIODS * self.period
 
-    def frames_elapsed(self, t: float) -> float | None:
-        """The gap since the last frame in periods, when both are known."""
-        if math.isnan(self.period) or math.isnan(self.last_time) or self.period <= 0:
-            return None
-        return (t - self.last_time) / self.period
-
     def accept(self, t: float) -> None:
         """Record a frame received at ``t`` that passed every check."""
         if self.seen:

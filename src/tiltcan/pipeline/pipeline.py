@@ -141,7 +141,9 @@ class Pipeline:
                 self._reject("e2e_errors", f"{name}: bad CRC")
                 return
             if decoded.counter is not None:
-                result = state.counter.update(decoded.counter, state.frames_elapsed(t))
+                period = state.period  # nan until known: then no elapsed-time estimate
+                elapsed = (t - state.last_time) / period if period > 0.0 else None
+                result = state.counter.update(decoded.counter, elapsed)
                 if result.verdict is CounterVerdict.REPEATED or result.verdict is CounterVerdict.INVALID:
                     self._reject("e2e_errors", f"{name}: counter {result.verdict.value}")
                     return

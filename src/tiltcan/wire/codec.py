@@ -168,9 +168,7 @@ class Codec:
         if protected:
             counter = data[1] & 0x0F
             if verify_e2e:
-                work = bytearray(data)
-                e2e.protect(fid, work)  # the CRC the frame should carry, in work[0]
-                crc_ok = work[0] == data[0]
+                crc_ok = e2e.crc_ok(fid, data)
                 if not crc_ok:
                     return Decoded(message.name, {}, counter, False)
         try:

@@ -12,7 +12,7 @@ from __future__ import annotations
 import enum
 from dataclasses import dataclass
 
-from e2e.p01 import E2E_P01_DATAID_BOTH, e2e_p01_protect
+from e2e.p01 import E2E_P01_DATAID_BOTH, e2e_p01_check, e2e_p01_protect
 
 COUNTER_MODULO = 15  # counter runs 0..14
 COUNTER_INVALID = 15
@@ -30,9 +30,18 @@ def crc_of(can_id: int, data: bytes) -> int:
     return work[0]
 
 
-def crc_ok(can_id: int, data: bytes) -> bool:
-    """True if byte 0 of ``data`` is the right CRC for ``can_id`` and bytes 1..7."""
-    return len(data) >= 2 and crc_of(can_id, data) == data[0]
+def crc_ok(can_id: int, data: bytes | bytearray) -> bool:
+    """True if byte 0 of ``data`` is the right CRC for ``can_id`` and bytes 1..7.
+
+    Good frames take the package's check (no copy); it also refuses counter 15,
+    so a refusal is settled by computing the CRC itself: the CRC verdict stays
+    separate from the counter's.
+    """
+    if len(data) < 2:
+        return False
+    if isinstance(data, bytearray) and e2e_p01_check(data, can_id, data_id_mode=E2E_P01_DATAID_BOTH):
+        return True
+    return crc_of(can_id, data) == data[0]
 
 
 def counter_of(data: bytes) -> int:
