@@ -28,5 +28,5 @@ def default_config_path() -> Path:
 
 
 def default_params_path() -> Path:
-    """The shipped example parameter file (the schema ``tiltcan calibrate`` writes)."""
+    """The shipped example parameter file (the schema of calibrated parameters)."""
     return _find("config", "params.toml")

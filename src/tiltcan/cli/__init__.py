@@ -11,7 +11,7 @@ from tiltcan import __version__
 from tiltcan.errors import ConfigError, TiltcanError
 
 # Subcommand modules, in the order ``tiltcan --help`` lists them.
-SUBCOMMANDS = ("run", "process", "simulate", "demo", "evaluate", "calibrate", "config")
+SUBCOMMANDS = ("run", "process", "simulate", "demo", "evaluate", "config")
 
 EXIT_OK = 0
 EXIT_FAILURE = 1   # the work failed at run time (a bus that never opened, an unreadable log)
@@ -19,14 +19,7 @@ EXIT_USAGE = 2     # the command, a file or a setting named on it is wrong
 
 
 def _subcommand_modules() -> list[object]:
-    modules = []
-    for name in SUBCOMMANDS:
-        try:
-            modules.append(importlib.import_module(f"tiltcan.cli.{name}"))
-        except ModuleNotFoundError as exc:
-            if exc.name != f"tiltcan.cli.{name}":
-                raise
-    return modules
+    return [importlib.import_module(f"tiltcan.cli.{name}") for name in SUBCOMMANDS]
 
 
 def build_parser() -> argparse.ArgumentParser:

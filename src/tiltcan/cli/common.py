@@ -10,7 +10,7 @@ from tiltcan.config import Settings, load_settings
 
 def add_settings_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--config", type=Path, metavar="FILE", help="configuration TOML (see config/tiltcan.toml)")
-    parser.add_argument("--params", type=Path, metavar="FILE", help="parameter TOML written by 'tiltcan calibrate'")
+    parser.add_argument("--params", type=Path, metavar="FILE", help="calibrated parameter TOML (see config/params.toml)")
     parser.add_argument(
         "--set", action="append", default=[], metavar="KEY=VALUE",
         help="override one setting, e.g. --set estimation.primary=alg2 (repeatable)",

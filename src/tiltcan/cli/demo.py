@@ -70,7 +70,7 @@ def _do_demo(args: argparse.Namespace) -> int:
     if args.params is None:  # the rig as a calibrated user knows it
         args.params = out / "rig-params.toml"
         args.params.write_text(result.rig.params_toml())
-        console.print(f"   rig parameters (as 'tiltcan calibrate' would write them) -> {args.params}")
+        console.print(f"   rig parameters (as a perfect calibration would find them) -> {args.params}")
     settings = settings_from_args(args)
 
     with console.status("running the pipeline over the log"):

@@ -16,5 +16,5 @@ class Settings:
     estimation: EstimationSettings = field(default_factory=EstimationSettings)
 
 
-# What a parameter file (written by ``tiltcan calibrate``) may set, besides ``[meta]``.
+# What a parameter file (calibrated parameters) may set, besides ``[meta]``.
 PARAMS_TABLES = ("estimation.pendulum", "estimation.alg3")

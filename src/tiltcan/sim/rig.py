@@ -100,7 +100,7 @@ class Rig:
         }
 
     def params_toml(self) -> str:
-        """The parameter file a perfect ``tiltcan calibrate`` would write for this rig.
+        """The parameter file a perfect calibration would write for this rig.
 
         Same schema as ``config/params.toml``: the normalised damping and inertia,
         the pivot lever l12/g, and Algorithm 3's (K, L, M, N) = (damping, inertia,
