@@ -169,23 +169,19 @@ class BusManager:
             if self.bus is None:
                 self.clock.sleep_until(min(deadline, self.retry_at))
                 return None
-        timeout = max(0.0, deadline - self.clock.monotonic())
-        try:
-            msg = self.bus.recv(timeout)
-        except (can.CanError, OSError) as exc:
-            self._fault(exc, sending=False)
-            return None
-        if msg is not None and not self.healthy:
-            self._mark_healthy()
-        return msg
+        return self._receive(self.bus, max(0.0, deadline - self.clock.monotonic()))
 
     def poll(self) -> can.Message | None:
         """A frame already received, or None at once (reopens a down bus when due)."""
         bus = self.bus
         if bus is None:
             return self.recv(-math.inf)
+        return self._receive(bus, 0.0)
+
+    def _receive(self, bus: can.BusABC, timeout: float) -> can.Message | None:
+        """One ``bus.recv``; a fault is handled (and None returned), a frame heals."""
         try:
-            msg = bus.recv(0.0)
+            msg = bus.recv(timeout)
         except (can.CanError, OSError) as exc:
             self._fault(exc, sending=False)
             return None
