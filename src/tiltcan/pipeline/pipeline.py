@@ -15,7 +15,7 @@ from typing import Callable
 import can
 
 from typing import TYPE_CHECKING
-from tiltcan.errors import FrameError
+from tiltcan.errors import DatabaseError, FrameError
 from tiltcan.estimation import EstimatorBank, Estimates, requires
 from tiltcan.pipeline.diagnostics import Counters, saturate
 from tiltcan.pipeline.inputs import INPUT_MESSAGE, InputStore
@@ -86,12 +86,13 @@ class Pipeline:
                     override = getattr(settings.outputs, key)
                     ms = override if override > 0 else message.cycle_time
                     if not ms:
-                        raise FrameError(f"{message.name} has no GenMsgCycleTime", message.frame_id)
+                        raise DatabaseError(f"DBC message {message.name} has no GenMsgCycleTime")
                     periods[message.name] = ms / 1000.0
         return periods
 
-    @staticmethod
-    def _roles(settings: Settings) -> tuple[frozenset[str], frozenset[str]]:
+    def _roles(self, settings: Settings) -> tuple[frozenset[str], frozenset[str]]:
+        """Inputs the primary needs and the optional ones; caches each estimator's inputs."""
+        self._requires = {name: requires(name, settings.estimation) for name in _ALGORITHM_SIGNALS.values()}
         needed = requires(settings.estimation.primary, settings.estimation)
         return needed, _USED_INPUTS - needed
 
@@ -219,7 +220,7 @@ class Pipeline:
             self.status = TILT_STATUS["OK"]
 
     def _available(self, estimator: str) -> bool:
-        return not (requires(estimator, self.settings.estimation) & self._missing_now)
+        return not (self._requires[estimator] & self._missing_now)
 
     def _builder_for(self, name: str) -> Callable[[Estimates], dict[str, object]]:
         if name == "TiltEstimate":
