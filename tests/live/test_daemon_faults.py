@@ -164,7 +164,10 @@ def test_watchdog_and_status_come_from_the_loop() -> None:
     link = FakeLink(clock)
     d, _ = _daemon(clock, link)
     _run_until(d, clock, 5.0)
-    pings = [t for t, a in d.notifier.sent if a == "WATCHDOG=1"][1:]  # [0]: at start-up
+    pings = [t for t, a in d.notifier.sent if a == "WATCHDOG=1"]
+    sent = [a for _, a in d.notifier.sent]
+    # an early ping would arm systemd's watchdog during start-up (docs in daemon.py)
+    assert "READY=1" in sent and sent.index("READY=1") < sent.index("WATCHDOG=1")
     assert len(pings) == pytest.approx(5.5, abs=0.5)
     assert all(0.99 <= b - a <= 1.02 for a, b in zip(pings, pings[1:]))
     status = [a for _, a in d.notifier.sent if a.startswith("STATUS=")]

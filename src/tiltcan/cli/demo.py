@@ -9,14 +9,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-import numpy as np
-from rich.console import Console
-from rich.panel import Panel
-
 from tiltcan.cli.common import add_settings_options, settings_from_args
 from tiltcan.cli.evaluate import scores_table
-from tiltcan.evaluation import decode_outputs, load_truth, score
-from tiltcan.logs import process_log, read_frames
 
 
 def add_subparser(subparsers: argparse._SubParsersAction) -> None:
@@ -42,6 +36,8 @@ def _candump_line(msg) -> str:
 
 def _cantools_text(codec, msg) -> str:
     """One frame as ``python -m cantools decode --single-line`` shows it."""
+    import numpy as np
+
     message = codec.message_by_id(msg.arbitration_id)
     values = message.decode(bytes(msg.data))
     parts = []
@@ -53,6 +49,11 @@ def _cantools_text(codec, msg) -> str:
 
 
 def _do_demo(args: argparse.Namespace) -> int:
+    from rich.console import Console
+    from rich.panel import Panel
+
+    from tiltcan.evaluation import decode_outputs, load_truth, score
+    from tiltcan.logs import process_log, read_frames
     from tiltcan.sim import simulate
     from tiltcan.sim.logwriter import write_log
     from tiltcan.wire import Codec

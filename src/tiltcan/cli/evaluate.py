@@ -7,11 +7,12 @@ import json
 import sys
 from pathlib import Path
 
-from rich.console import Console
-from rich.table import Table
+from typing import TYPE_CHECKING
 
-from tiltcan.evaluation import Score, decode_outputs, load_truth, pot_reference, score
-from tiltcan.logs import read_frames
+if TYPE_CHECKING:  # the CLI imports every subcommand to build its parser: keep that cheap
+    from rich.table import Table
+
+    from tiltcan.evaluation import Score
 
 
 def add_subparser(subparsers: argparse._SubParsersAction) -> None:
@@ -32,7 +33,9 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
     parser.set_defaults(func=_do_evaluate)
 
 
-def scores_table(scores: list[Score], title: str) -> Table:
+def scores_table(scores: "list[Score]", title: str) -> "Table":
+    from rich.table import Table
+
     table = Table(title=title, title_justify="left")
     for col in ("signal", "RMS error, deg", "max |error|, deg", "mean error, deg", "coverage"):
         table.add_column(col, justify="left" if col == "signal" else "right")
@@ -42,6 +45,11 @@ def scores_table(scores: list[Score], title: str) -> Table:
 
 
 def _do_evaluate(args: argparse.Namespace) -> int:
+    from rich.console import Console
+
+    from tiltcan.evaluation import decode_outputs, load_truth, pot_reference, score
+    from tiltcan.logs import read_frames
+
     reference = load_truth(args.truth) if args.truth else pot_reference(read_frames(args.inputs))
     series, bad = decode_outputs(read_frames(args.output))
     scores = score(series, reference, settle_s=args.settle)

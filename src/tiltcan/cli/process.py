@@ -6,11 +6,14 @@ import argparse
 import sys
 from pathlib import Path
 
-from rich.console import Console
-from rich.table import Table
+from typing import TYPE_CHECKING
 
 from tiltcan.cli.common import add_settings_options, settings_from_args
-from tiltcan.logs import ProcessReport, process_log
+
+if TYPE_CHECKING:  # the CLI imports every subcommand to build its parser: keep that cheap
+    from rich.console import Console
+
+    from tiltcan.logs import ProcessReport
 
 
 def add_subparser(subparsers: argparse._SubParsersAction) -> None:
@@ -30,7 +33,9 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
     parser.set_defaults(func=_do_process)
 
 
-def print_report(report: ProcessReport, console: Console) -> None:
+def print_report(report: "ProcessReport", console: "Console") -> None:
+    from rich.table import Table
+
     span = (report.last_time - report.first_time) if report.first_time is not None else 0.0
     table = Table(title=f"{report.frames_in} frames in ({span:.2f} s), {report.frames_out} frames out", title_justify="left")
     table.add_column("counter")
@@ -53,6 +58,10 @@ def _do_process(args: argparse.Namespace) -> int:
         from tiltcan.errors import LogFormatError
 
         raise LogFormatError(f"output log {args.output}: is the input log; choose another file")
+    from rich.console import Console
+
+    from tiltcan.logs import process_log
+
     report = process_log(args.input, args.output, settings)
     if not args.quiet:
         print_report(report, Console(file=sys.stderr))

@@ -18,7 +18,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.signal import firwin
 
 from tiltcan.estimation.settings import OutputFilterSettings
 
@@ -29,6 +28,7 @@ class OutputFilter:
         self._taps = int(settings.taps)
         nyquist = 0.5 * settings.rate_hz
         cutoff = min(settings.cutoff_hz, 0.99 * nyquist)
+        from scipy.signal import firwin  # only when the FIR is switched on
         self._h = firwin(self._taps, cutoff, fs=settings.rate_hz)[::-1].copy()  # reversed: dot with oldest-first window
         self._dt = 1.0 / settings.rate_hz
         self._channels = channels

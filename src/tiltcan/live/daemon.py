@@ -55,8 +55,11 @@ class Daemon:
         bus_factory: BusFactory = default_factory,
         notifier: Notifier | None = None,
     ) -> None:
+        # No WATCHDOG=1 before READY=1: systemd activates the watchdog once start-up is
+        # complete, but an early ping arms it at once, and the rest of start-up (imports,
+        # the DBC, opening the bus) may then exceed WatchdogSec on a slow CPU. Start-up is
+        # bounded by TimeoutStartSec; the loop pings from its first turn on.
         self.notifier = notifier or Notifier()
-        self.notifier.watchdog()  # start-up (imports, the DBC) may take a while on small CPUs
         if pipeline is None:
             from tiltcan.pipeline import Pipeline
 
