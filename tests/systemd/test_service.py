@@ -44,7 +44,11 @@ def service(systemd_guest):
         systemctl show -p ActiveState sys-subsystem-net-devices-$CAN.device > "$JOB/device.txt"
 
         mark start
-        systemctl start {UNIT}
+        if ! systemctl start {UNIT}; then  # keep the evidence, then fail the job
+          systemctl status {UNIT} --no-pager >&2 || true  # into the test's report: the job folder goes
+          journalctl -u {UNIT} --no-pager -o short-monotonic >&2 || true
+          exit 1
+        fi
         mark started
         show after_start
         # outputs already flowing when start returns (READY=1 comes after the first tick)
@@ -75,7 +79,7 @@ def service(systemd_guest):
         systemd-analyze security --offline=true --no-pager /etc/systemd/system/tiltcan@.service \\
             > "$JOB/security.txt" 2>&1 || true
     """, timeout=400, name="service")
-    return job
+    return job.check()  # a failed scenario fails every test with its stderr, not a missing file
 
 
 def _props(job, name) -> dict[str, str]:

@@ -283,6 +283,19 @@ def test_sensor_stopping_and_returning_flags_timeout_and_status(faults):
     assert after and after[-1][1]["DiagGyroTimeout"] == 1 and after[-1][1]["DiagAccelTimeout"] == 1
 
 
+def _counter_gaps(frames) -> int:
+    """Frames missing by E2E counter gaps among the recorded input frames, per input ID."""
+    last: dict[int, int] = {}
+    gaps = 0
+    for f in frames:
+        if f.can_id in fr.INPUT_IDS.values():
+            c = f.data[1] & 0x0F
+            if f.can_id in last:
+                gaps += (c - last[f.can_id]) % 15 - 1
+            last[f.can_id] = c
+    return gaps
+
+
 def test_foreign_flood_loses_no_input_frames(faults):
     db = fr.database()
     ev = _events(faults)
@@ -294,11 +307,17 @@ def test_foreign_flood_loses_no_input_frames(faults):
     # from half a second in (the sensors' return after silence is counted once, as lost frames)
     # to the end of the flood: not one input frame lost or rejected
     steady = [f for f in seg if ev["flood"] + 0.5 <= f.t <= ev["nominal_end"]]
-    diag_a = [v for _, v in _decoded(db, steady, DIAG_A)]
+    diag_a = _decoded(db, steady, DIAG_A)
     diag_b = [v for _, v in _decoded(db, steady, DIAG_B)]
     assert len(diag_a) >= 30, len(diag_a)  # 100 ms cycle over 3.5 s
-    for key in ("DiagFramesLost", "DiagE2EErrors"):
-        assert diag_a[-1][key] == diag_a[0][key], (key, diag_a[0][key], diag_a[-1][key])
+    (t0, first), (t1, last) = diag_a[0], diag_a[-1]
+    assert last["DiagE2EErrors"] == first["DiagE2EErrors"], (first["DiagE2EErrors"], last["DiagE2EErrors"])
+    # Lost frames: the daemon (kernel-filtered) may miss no input frame that candump (no
+    # filter, flooded too) recorded on the bus. Gaps already on the bus -- the one-CPU
+    # guest occasionally delays canplayer or candump -- are not the daemon's to lose.
+    on_bus_gaps = _counter_gaps([f for f in rec if t0 <= f.t <= t1])
+    lost = last["DiagFramesLost"] - first["DiagFramesLost"]
+    assert lost <= on_bus_gaps, (lost, on_bus_gaps)
     # foreign IDs never reach the estimator (kernel filters; ignored if they did), and no good
     # input frame may be rejected as invalid because of them
     assert diag_b[-1]["DiagInvalidFrames"] == diag_b[0]["DiagInvalidFrames"], (
