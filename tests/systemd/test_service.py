@@ -57,7 +57,7 @@ def service(systemd_guest):
         cp /proc/$PID/status "$JOB/proc_status.txt"
         ps -o user= -p $PID > "$JOB/user.txt"
         rec
-        frames_of 200 200 10
+        frames_of 200 500 20  # 5 s of TiltEstimate: a median the guest's jitter cannot move by 1 %
         rec_stop
 
         # watchdog: a stalled main process is killed and restarted
@@ -119,7 +119,7 @@ def test_runs_as_a_dynamic_user_without_capabilities(service):
 def test_outputs_flow_with_e2e_at_cycle_time(service):
     rec = fr.read_log(service.dir / "rec.log")
     est = [f for f in rec if f.can_id == 0x200]
-    assert len(est) >= 200
+    assert len(est) >= 500
     assert all(fr.e2e_ok(f.can_id, f.data) for f in rec)
     assert abs(fr.median_period(rec, 0x200) - 0.010) <= 0.0001
 
