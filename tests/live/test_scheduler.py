@@ -120,3 +120,36 @@ def test_pre_drain_before_long_waits_and_a_drain_at_every_deadline() -> None:
     while clock.t < 0.2:
         sched.step(lambda: drains.append(clock.t))
     assert len(drains) == sched.total_ticks
+
+
+class _ScriptedClock:
+    """monotonic() and wall() return queued values: a preemption between reads."""
+
+    def __init__(self, reads):
+        self.reads = list(reads)
+
+    def monotonic(self):
+        return self.reads.pop(0)[1]
+
+    def wall(self):
+        return self.reads.pop(0)[1]
+
+    def sleep_until(self, deadline):
+        pass
+
+
+def test_timebase_ignores_a_sample_torn_by_preemption_but_follows_a_step():
+    w0 = 1_700_000_000.0
+    clock = _ScriptedClock([
+        ("wall", w0 + 10.0), ("mono", 10.0),                        # __init__: offset = w0
+        ("mono", 10.0), ("wall", w0 + 10.0), ("mono", 10.0),        # first update: same offset
+        ("mono", 11.000), ("wall", w0 + 11.004), ("mono", 11.004),  # 4 ms preempted: ignored
+        ("mono", 12.000), ("wall", w0 + 12.0 + 3600.0), ("mono", 12.0001),  # a real step
+    ])
+    tb = TimeBase(clock)
+    assert tb.offset == w0
+    tb.update()
+    assert tb.offset == w0 and tb.now == 11.004
+    assert tb.to_monotonic(w0 + 11.003) == pytest.approx(11.003)  # not shifted by the torn read
+    tb.update()
+    assert tb.offset == pytest.approx(w0 + 3600.0, abs=1e-4)

@@ -174,3 +174,11 @@ def test_garbage_on_input_ids_counts_as_e2e_errors():
     c = p.counters
     assert c.e2e_errors >= 0.97 * n
     assert c.e2e_errors + c.invalid_frames + c.inputs_used == n
+
+
+def test_a_frame_with_a_timestamp_going_back_is_invalid_not_lost(sensors):
+    frames = sensors.stream(0.0, 1.0, {"gyro": 100.0})
+    frames[50].timestamp = frames[48].timestamp - 0.001  # stamped out of order, counter in order
+    p, _ = _run(frames)
+    c = p.counters
+    assert (c.invalid_frames, c.frames_lost, c.e2e_errors) == (1, 0, 0)

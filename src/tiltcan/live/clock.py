@@ -41,6 +41,9 @@ class SystemClock:
             time.sleep(delay)
 
 
+OFFSET_NOISE_S = 0.0005  # read jitter tolerated before the wall - monotonic offset moves
+
+
 class TimeBase:
     """Maps frame timestamps (wall-clock base) onto the monotonic clock.
 
@@ -56,17 +59,29 @@ class TimeBase:
         self._clock = clock
         self._max_age = max_age_s
         self._future = future_s
-        self.offset = 0.0
+        self.offset = clock.wall() - clock.monotonic()
         self.now = 0.0
         self.fixups = 0
         self.update()
 
     def update(self) -> float:
-        """Sample the clocks; returns the monotonic now."""
-        mono = self._clock.monotonic()
-        self.offset = self._clock.wall() - mono
-        self.now = mono
-        return mono
+        """Sample the clocks; returns the monotonic now.
+
+        The wall clock is read between two monotonic reads, and the offset moves only
+        when the sample is more than ``OFFSET_NOISE_S`` away: a preemption between the
+        reads (milliseconds on a slow or virtual CPU) must not shift the mapped times,
+        or frames of one sensor could seem to go back in time; NTP slewing (at most
+        0.5 ms/s) and wall-clock steps still show at once.
+        """
+        clock = self._clock
+        before = clock.monotonic()
+        wall = clock.wall()
+        after = clock.monotonic()
+        sample = wall - 0.5 * (before + after)
+        if after - before < OFFSET_NOISE_S and abs(sample - self.offset) > OFFSET_NOISE_S:
+            self.offset = sample
+        self.now = after
+        return after
 
     def to_monotonic(self, stamp: float) -> float:
         """A frame timestamp (wall-clock base) in the monotonic base."""

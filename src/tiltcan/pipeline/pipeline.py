@@ -126,9 +126,6 @@ class Pipeline:
         if not math.isfinite(t):
             self._reject("invalid_frames", f"{name}: timestamp not finite")
             return
-        if state.frames and t < state.last_time:
-            self._reject("invalid_frames", f"{name}: timestamp went back")
-            return
         if self.schedule.started is None:
             self.schedule.start(t)
         e2e_on = state.settings.e2e
@@ -149,6 +146,10 @@ class Pipeline:
                     self._reject("e2e_errors", f"{name}: counter {result.verdict.value}")
                     return
                 counters.frames_lost += result.lost
+        # after the counter: a frame received with a bad timestamp was not lost
+        if state.frames and t < state.last_time:
+            self._reject("invalid_frames", f"{name}: timestamp went back")
+            return
         state.accept(t)
         counters.inputs_used += 1
         sink(t, decoded.values)
