@@ -62,13 +62,18 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seconds", type=float, default=None)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--measurement", action="append", help="Kalman measurement(s) to compare")
+    ap.add_argument("--update-hz", type=float, action="append", help="Kalman update cap(s) to compare (default: the setting's)")
     args = ap.parse_args(argv)
-    print(f"{'scenario':14s} {'kalman z':8s} " + " ".join(f"{n:>13s}" for n in NAMES) + "   (RMS/max deg)")
+    print(f"{'scenario':14s} {'kalman z':8s} {'hz':>5s} " + " ".join(f"{n:>13s}" for n in NAMES) + "   (RMS/max deg)")
     for sc in args.scenarios:
         res = simulate(sc, seconds=args.seconds, seed=args.seed)
         for m in args.measurement or ["model", "alg2"]:
-            e, _ = errors(res, rig_settings(res, measurement=m))
-            print(f"{sc:14s} {m:8s} " + " ".join(f"{e[n][0]:6.3f}/{e[n][1]:6.3f}" for n in NAMES))
+            for hz in args.update_hz or [None]:
+                extra = {} if hz is None else {"update_hz": hz}
+                settings = rig_settings(res, measurement=m, **extra)
+                e, _ = errors(res, settings)
+                print(f"{sc:14s} {m:8s} {settings.kalman.update_hz:5g} "
+                      + " ".join(f"{e[n][0]:6.3f}/{e[n][1]:6.3f}" for n in NAMES))
     return 0
 
 

@@ -99,7 +99,9 @@ def test_requires():
 def test_reload_keeps_kalman_state_and_swaps_parameters():
     bank = EstimatorBank(EstimationSettings())
     feed_rest(bank, 0.0, 3.0, tilt_deg=3.0, bias=0.5)
-    b0 = bank.estimates().gyro_bias
+    before = bank.estimates()
+    b0, k0 = before.gyro_bias, before.kalman
+    assert k0 == pytest.approx(3.0, abs=0.01)  # converged at rest
     new = dataclasses.replace(
         EstimationSettings(),
         kalman=KalmanSettings(measurement="pendulum", measurement_noise=1.0),
@@ -108,7 +110,7 @@ def test_reload_keeps_kalman_state_and_swaps_parameters():
     bank.reload(new)
     est = bank.estimates()
     assert est.gyro_bias == pytest.approx(b0)
-    assert est.kalman == pytest.approx(3.0, abs=1e-3)
+    assert est.kalman == pytest.approx(k0, abs=1e-12)  # the state survived the reload
     assert (est.k, est.n) == (0.03, 0.001)
     bank.set_alg3_params(0.1, 0.2, 0.3, 0.4)
     est = bank.estimates()

@@ -46,6 +46,9 @@ class TiltKalman:
         kf = KalmanFilter(dim_x=2, dim_z=1, dim_u=1)
         kf.inv = np.reciprocal  # S is 1x1: its inverse is its reciprocal (filterpy's documented hook)
         kf.H = np.array([[1.0, 0.0]])  # eq. 11
+        kf.F = np.eye(2)  # F, B, Q: the entries that depend on dt are set per predict (_flush)
+        kf.B = np.zeros((2, 1))
+        kf.Q = np.zeros((2, 2))
         self.kf = kf
         self.initialised = False
         self._gt = -math.inf  # time of the last gyro sample = time of the propagated mean
@@ -106,7 +109,7 @@ class TiltKalman:
         self._flush()
         b = float(kf.x[1, 0])
         z_aligned = z + (self._gv - b) * (self._gt - t)  # measurement moved to the state's time
-        kf.update(np.array([[z_aligned]]))  # eq. 6-8: y = z - H x, K = P H' / (H P H' + R)
+        kf.update(z_aligned)  # eq. 6-8: y = z - H x, K = P H' / (H P H' + R)
 
     def _flush(self) -> None:
         """Predict over the interval integrated since the last predict (eq. 9, 4)."""
@@ -115,10 +118,14 @@ class TiltKalman:
             return
         kf = self.kf
         qg, qb = self._qg, self._qb
-        kf.F = np.array([[1.0, -dt], [0.0, 1.0]])  # F, eq. 11
-        kf.B = np.array([[dt], [0.0]])  # B, eq. 11
-        kf.Q = np.array([[qg * dt + qb * dt**3 / 3.0, -qb * dt * dt / 2.0], [-qb * dt * dt / 2.0, qb * dt]])  # Q
-        kf.predict(u=np.array([[self._acc / dt]]))  # x = F x + B u (eq. 9), P = F P F' + Q (eq. 4)
+        # F, B, Q written in place (filterpy reads them at each predict): no new arrays per step
+        F, B, Q = kf.F, kf.B, kf.Q
+        F[0, 1] = -dt  # F = [[1, -dt], [0, 1]], eq. 11
+        B[0, 0] = dt  # B = [dt, 0], eq. 11
+        Q[0, 0] = qg * dt + qb * dt**3 / 3.0  # Q, exact discretisation
+        Q[0, 1] = Q[1, 0] = -qb * dt * dt / 2.0
+        Q[1, 1] = qb * dt
+        kf.predict(u=self._acc / dt)  # x = F x + B u (eq. 9), P = F P F' + Q (eq. 4)
         self._acc = self._acc_dt = 0.0
 
     # -- outputs ----------------------------------------------------------------

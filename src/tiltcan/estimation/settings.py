@@ -53,7 +53,7 @@ class KalmanSettings:
         doc="1-sigma uncertainty of the gyro bias at start (the bias starts at 0)",
     )
     update_hz: float = setting(
-        100.0, unit="Hz", min=0.0, max=10000.0,
+        50.0, unit="Hz", min=0.0, max=10000.0,
         doc="at most this many measurement updates per second (the gyro is integrated exactly "
             "in between); 0 = update on every measurement sample",
     )
