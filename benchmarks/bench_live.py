@@ -34,18 +34,18 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=10.0)
     ap.add_argument("--pre-drain-ms", type=float, default=None,
-                    help="also read the frames this long before each deadline (the scheduler's drain_s; "
-                         "default: the daemon's)")
+                    help="daemon.pre_drain_ms (default: the setting's default)")
     args = ap.parse_args()
 
     codec = Codec()
     pot = codec.message("PotAngle").frame_id
     frames = [m for m in iter_frames(simulate("bench", seconds=args.seconds + 1.0, seed=3)) if m.arbitration_id != pot]
     channel = f"bench-live-{os.getpid()}"
-    settings = load_settings(overrides={"bus.interface": "virtual", "bus.channel": channel, "daemon.log_level": "warning"})
-    daemon = Daemon(settings)
+    overrides = {"bus.interface": "virtual", "bus.channel": channel, "daemon.log_level": "warning"}
     if args.pre_drain_ms is not None:
-        daemon.scheduler.drain_s = args.pre_drain_ms / 1000.0
+        overrides["daemon.pre_drain_ms"] = args.pre_drain_ms
+    settings = load_settings(overrides=overrides)
+    daemon = Daemon(settings)
     result: dict[str, int] = {}
     thread = threading.Thread(target=lambda: result.setdefault("code", daemon.run()), name="tiltcan-run")
     thread.start()

@@ -183,14 +183,16 @@ def test_reload_applies_good_settings_and_keeps_old_on_error(caplog) -> None:
         if results:
             raise ConfigError("config file x.toml: unknown key 'daemon.bogus'")
         results.append(1)
-        return dataclasses.replace(d.settings, daemon=dataclasses.replace(d.settings.daemon, overrun_ms=7.0))
+        return dataclasses.replace(d.settings, daemon=dataclasses.replace(d.settings.daemon, overrun_ms=7.0, pre_drain_ms=1.5))
 
     d, p = _daemon(clock, link, reload)
+    assert d.scheduler.drain_s == 0.0  # the default: one wake-up per tick
     clock.at(0.5, d.request_reload)
     clock.at(1.0, d.request_reload)
     _run_until(d, clock, 1.5)
     assert len(p.reloaded) == 1 and d.settings.daemon.overrun_ms == 7.0
     assert d.scheduler.late_s == pytest.approx(0.007)
+    assert d.scheduler.drain_s == pytest.approx(0.0015)
     assert d.counters.reloads == 1 and d.counters.reload_failures == 1
     assert "reload failed, keeping the running configuration: config file x.toml: unknown key 'daemon.bogus'" in caplog.text
     assert len(_fast_times(link)) == pytest.approx(150, abs=1)  # the bus stayed open

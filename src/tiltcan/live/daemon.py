@@ -31,10 +31,6 @@ log = logging.getLogger(__name__)
 
 ERROR_PAUSE_S = 0.005  # after an unexpected error, so a failing turn cannot spin
 MAX_FRAMES_PER_TURN = 1000  # a flood of frames must not delay the outputs
-# Also read the frames this long before each deadline that follows a longer wait,
-# so the tick itself waits only for the frames of the last millisecond: at 3000
-# frames/s this halved the spread of the tick's start for ~1 % of a core.
-PRE_DRAIN_S = 0.001
 
 
 class Daemon:
@@ -72,7 +68,7 @@ class Daemon:
         d = settings.daemon
         self.input_ids = frozenset(pipeline.input_ids)
         self.bus = BusManager(settings.bus, self.input_ids, self.clock, d.reconnect_min_s, d.reconnect_max_s, bus_factory)
-        self.scheduler = Scheduler(pipeline, self.clock, d.overrun_ms / 1000.0, PRE_DRAIN_S)
+        self.scheduler = Scheduler(pipeline, self.clock, d.overrun_ms / 1000.0, d.pre_drain_ms / 1000.0)
         self.counters = LiveCounters()
         self._limiter = RateLimiter(d.error_log_interval_s, self.clock.monotonic)
         self._stop = threading.Event()
@@ -250,6 +246,7 @@ class Daemon:
         set_level(d.log_level)
         self.bus.min_s, self.bus.max_s = d.reconnect_min_s, d.reconnect_max_s
         self.scheduler.late_s = d.overrun_ms / 1000.0
+        self.scheduler.drain_s = d.pre_drain_ms / 1000.0
         self._limiter.interval_s = d.error_log_interval_s
         ids = frozenset(self.pipeline.input_ids)
         if ids != self.input_ids:
