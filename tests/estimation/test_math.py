@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -10,7 +11,7 @@ from filterpy.kalman import KalmanFilter
 
 from tiltcan.estimation.algorithms import accel_tilt, alg1, alg2, alg3, clipped_asin
 from tiltcan.estimation.differentiator import LocalQuadratic, Prefilter, WindowSlope
-from tiltcan.estimation.kalman import TiltKalman
+from tiltcan.estimation.kalman import FilterpyEngine, FloatEngine, TiltKalman
 from tiltcan.estimation.pendulum_model import PendulumModel
 from tiltcan.estimation.settings import KalmanSettings, PendulumSettings
 
@@ -142,9 +143,11 @@ def test_kalman_converges_to_a_constant_bias():
     assert kf.angle == pytest.approx(tilt, abs=0.1)
 
 
-def test_kalman_batched_predict_equals_per_sample_filterpy():
-    """Predicting once per measurement over the integrated gyro = predicting at every gyro sample."""
-    s = KalmanSettings(measurement="pendulum", measurement_noise=0.3, gyro_noise=0.1, bias_walk=0.01, update_hz=0.0)
+@pytest.mark.parametrize("engine", ["floats", "filterpy"])
+def test_kalman_batched_predict_equals_per_sample_filterpy(engine):
+    """Predicting once per measurement over the integrated gyro = filterpy predicting at every gyro sample."""
+    s = KalmanSettings(measurement="pendulum", measurement_noise=0.3, gyro_noise=0.1, bias_walk=0.01, update_hz=0.0,
+                       engine=engine)
     ours = TiltKalman(s)
     ref = KalmanFilter(dim_x=2, dim_z=1, dim_u=1)
     ref.H = np.array([[1.0, 0.0]])
@@ -176,9 +179,43 @@ def test_kalman_batched_predict_equals_per_sample_filterpy():
             else:
                 ref.update(np.array([[z]]))
     ours._flush()
-    assert float(ours.kf.x[0, 0]) == pytest.approx(float(ref.x[0, 0]), abs=1e-9)
-    assert float(ours.kf.x[1, 0]) == pytest.approx(float(ref.x[1, 0]), abs=1e-9)
-    np.testing.assert_allclose(ours.kf.P, ref.P, rtol=1e-6, atol=1e-12)
+    assert float(ours.x[0, 0]) == pytest.approx(float(ref.x[0, 0]), abs=1e-9)
+    assert float(ours.x[1, 0]) == pytest.approx(float(ref.x[1, 0]), abs=1e-9)
+    np.testing.assert_allclose(ours.P, ref.P, rtol=1e-6, atol=1e-12)
+
+
+def test_kalman_engines_agree_through_gaps_the_rate_cap_and_an_engine_switch():
+    """The float engine and filterpy's KalmanFilter follow the same x and P step for step."""
+    rng = np.random.default_rng(7)
+    base = KalmanSettings(measurement="pendulum", measurement_noise=0.4, gyro_noise=0.08, bias_walk=0.005, update_hz=50.0)
+    a = TiltKalman(base)
+    b = TiltKalman(dataclasses.replace(base, engine="filterpy"))
+    assert isinstance(a.engine, FloatEngine) and isinstance(b.engine, FilterpyEngine)
+    t = 0.0
+    for k in range(6000):
+        t += 0.001 * rng.uniform(0.6, 1.4)
+        if k in (2000, 4000):
+            t += 0.3  # a gyro outage: the angle's uncertainty is inflated on return
+        g = 3.0 * math.cos(t) + 0.6 + rng.normal(0, 0.08)  # theta = 3 sin t, bias 0.6
+        for f in (a, b):
+            f.on_gyro(t, g, gap=k in (0, 2000, 4000))
+        if k % 2:
+            z = 3.0 * math.sin(t + 0.0003) + rng.normal(0, 0.4)
+            for f in (a, b):
+                f.on_measurement(t + 0.0003, z)
+        if k % 500 == 499:
+            np.testing.assert_allclose(a.x, b.x, rtol=0, atol=1e-9)
+            np.testing.assert_allclose(a.P, b.P, rtol=1e-9, atol=1e-15)
+            assert a.angle == pytest.approx(b.angle, abs=1e-9)
+    assert a.bias == pytest.approx(0.6, abs=0.1)  # and it did converge
+    # switching engines on reload keeps the state
+    x, P = a.x.copy(), a.P.copy()
+    a.configure(dataclasses.replace(base, engine="filterpy"))
+    assert isinstance(a.engine, FilterpyEngine)
+    np.testing.assert_array_equal(a.x, x)
+    np.testing.assert_array_equal(a.P, P)
+    with pytest.raises(ValueError, match="unknown Kalman engine 'numba'"):
+        a.configure(dataclasses.replace(base, engine="numba"))
 
 
 def test_pendulum_model_step_response_matches_the_ode():

@@ -6,6 +6,7 @@ from tiltcan.schema import setting
 
 ESTIMATORS = ("accel", "pendulum", "alg1", "alg2", "alg3", "kalman")
 MEASUREMENTS = ("accel", "pendulum", "alg1", "alg2", "alg3", "model")
+KALMAN_ENGINES = ("floats", "filterpy")
 
 
 @dataclass(frozen=True)
@@ -51,6 +52,11 @@ class KalmanSettings:
     initial_bias: float = setting(
         2.0, unit="deg/s", min=0.0, exclusive_min=True, max=100.0,
         doc="1-sigma uncertainty of the gyro bias at start (the bias starts at 0)",
+    )
+    engine: str = setting(
+        "floats", choices=KALMAN_ENGINES,
+        doc="floats: the 2-state equations in plain floats (the live default); filterpy: the same filter run "
+            "by filterpy's KalmanFilter, the reference (same x and P to 1e-9, ~20x the CPU per step)",
     )
     update_hz: float = setting(
         50.0, unit="Hz", min=0.0, max=10000.0,
