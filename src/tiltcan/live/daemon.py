@@ -11,6 +11,7 @@ failed for ``daemon.fatal_after_s``, when :meth:`Daemon.run` returns 1.
 from __future__ import annotations
 
 import dataclasses
+import gc
 import logging
 import signal
 import threading
@@ -109,6 +110,12 @@ class Daemon:
         Returns 0 after SIGTERM/SIGINT or :meth:`request_stop`, 1 after a persistent failure.
         """
         self.bus.open()
+        # Everything built so far (modules, the DBC, settings) lives as long as the process:
+        # freezing it keeps the collector's full passes off it, so none of them pauses a
+        # tick for as long as a full pass over everything takes (17 ms for the ~50,000
+        # objects of benchmarks/bench_live.py on this machine).
+        gc.collect()
+        gc.freeze()
         clock = self.clock
         now = clock.monotonic()
         self._next_status = now
@@ -139,6 +146,7 @@ class Daemon:
                     self.reload()
                 self._housekeeping(now)
         finally:
+            gc.unfreeze()  # back to the oldest generation (callers running the daemon in-process)
             self.notifier.stopping(self.exit_reason or "stopping")
             self.bus.close()
             self.notifier.close()

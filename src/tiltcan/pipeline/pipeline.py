@@ -46,6 +46,7 @@ _ALGORITHM_SIGNALS = {
 _USED_INPUTS = frozenset({"pendulum", "gyro", "accel"})  # pot is a reference only
 _BITS16 = 16
 _BITS8 = 8
+_isfinite = math.isfinite
 
 
 class Pipeline:
@@ -53,6 +54,7 @@ class Pipeline:
 
     def __init__(self, settings: Settings, codec: Codec | None = None) -> None:
         self.codec = codec if codec is not None else Codec()
+        self._decode = self.codec.decode
         self.settings = settings
         self.counters = Counters()
         self.reasons: dict[str, int] = {}  # why frames were rejected, for reports
@@ -123,14 +125,14 @@ class Pipeline:
             return
         name, state, sink = route
         t = msg.timestamp
-        if not math.isfinite(t):
+        if not _isfinite(t):
             self._reject("invalid_frames", f"{name}: timestamp not finite")
             return
         if self.schedule.started is None:
             self.schedule.start(t)
         e2e_on = state.settings.e2e
         try:
-            decoded = self.codec.decode(msg, verify_e2e=e2e_on)  # shape, then E2E, then values
+            decoded = self._decode(msg, True, e2e_on)  # shape, then E2E, then values
         except FrameError as exc:
             self._reject("invalid_frames", f"{name}: {exc.reason.split(':')[0]}")
             return

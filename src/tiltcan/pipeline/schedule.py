@@ -57,16 +57,25 @@ class OutputSchedule:
 
     def take_due(self, now: float) -> list[tuple[float, str]]:
         """(due time, message) of every message due at or before ``now``, by time."""
+        if now < self._next:
+            return []
         due = []
+        earliest = math.inf
         for slot in self.slots:
-            t = slot.due
+            anchor, period = slot.anchor, slot.period
+            t = anchor + slot.k * period  # slot.due, inlined: this runs at every tick
             if t <= now:
                 due.append((t, slot.name))
-                slot.k += 1
-                if slot.due <= now:  # late by more than a period: skip, don't bunch
-                    missed = math.floor((now - slot.due) / slot.period) + 1
+                k = slot.k + 1
+                t = anchor + k * period
+                if t <= now:  # late by more than a period: skip, don't bunch
+                    missed = math.floor((now - t) / period) + 1
                     self.skipped += missed
-                    slot.k += missed
+                    k += missed
+                    t = anchor + k * period
+                slot.k = k
+            if t < earliest:
+                earliest = t
         due.sort()
-        self._next = min(slot.due for slot in self.slots)
+        self._next = earliest
         return due

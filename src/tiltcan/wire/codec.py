@@ -38,6 +38,20 @@ class _SignalLimits:
         return self.sna is not None
 
 
+_crc_ok = e2e.crc_ok
+
+
+def _kind_problem(msg: can.Message) -> str:
+    """Why a frame is not one of the DBC's data frames, in the order a receiver checks."""
+    if msg.is_error_frame:
+        return "error frame"
+    if msg.is_remote_frame:
+        return "remote frame"
+    if msg.is_extended_id:
+        return "extended (29-bit) ID"
+    return "unknown ID"
+
+
 def _e2e_names(message: Message) -> tuple[str | None, str | None]:
     names = {s.name for s in message.signals}
     crc, counter = f"{message.name}Crc", f"{message.name}Counter"
@@ -151,15 +165,9 @@ class Codec:
         (reading outputs back), an SNA value is returned as ``math.nan``.
         """
         fid = msg.arbitration_id
-        if msg.is_error_frame:
-            raise FrameError("error frame", fid)
-        if msg.is_remote_frame:
-            raise FrameError("remote frame", fid)
-        if msg.is_extended_id:
-            raise FrameError("extended (29-bit) ID", fid)
         decoder = self._decoders.get(fid)
-        if decoder is None:
-            raise FrameError("unknown ID", fid)
+        if decoder is None or msg.is_error_frame or msg.is_remote_frame or msg.is_extended_id:
+            raise FrameError(_kind_problem(msg), fid)
         message, decode, length, checked, protected = decoder
         data = msg.data
         if len(data) != length:
@@ -168,11 +176,11 @@ class Codec:
         if protected:
             counter = data[1] & 0x0F
             if verify_e2e:
-                crc_ok = e2e.crc_ok(fid, data)
+                crc_ok = _crc_ok(fid, data)
                 if not crc_ok:
                     return Decoded(message.name, {}, counter, False)
         try:
-            values = decode(data, decode_choices=False, scaling=True)
+            values = decode(data, False, True)  # decode_choices=False, scaling=True
         except Exception as exc:  # cantools' decode errors have no common base
             raise FrameError(f"undecodable {message.name}: {exc}", fid) from exc
         for lim in checked:
