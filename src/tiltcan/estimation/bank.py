@@ -10,7 +10,7 @@ O(1) (fixed windows).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from typing import NamedTuple
 
 from tiltcan.estimation.algorithms import accel_tilt, alg1, alg2, alg3
 from tiltcan.estimation.channels import GyroChannel, PendulumChannel
@@ -51,9 +51,12 @@ REQUIRES: dict[str, frozenset[str]] = {name: requires(name) for name in (*ESTIMA
 _ANGLES = ("accel", "pendulum", "alg1", "alg2", "alg3", "kalman", "model")
 
 
-@dataclass(frozen=True, slots=True)
-class Estimates:
-    """A snapshot of every estimate. Angles deg, rates deg/s; nan = not computable (yet)."""
+class Estimates(NamedTuple):
+    """A snapshot of every estimate. Angles deg, rates deg/s; nan = not computable (yet).
+
+    A named tuple, not a frozen dataclass: one is built per output tick, and a frozen
+    dataclass's ``__init__`` costs a ``object.__setattr__`` per field.
+    """
 
     accel: float = _NAN
     pendulum: float = _NAN

@@ -39,6 +39,35 @@ class _SignalLimits:
 
 
 _crc_ok = e2e.crc_ok
+_isfinite = math.isfinite
+
+
+def _not_finite(lim: "_SignalLimits") -> object:
+    """What an output signal carries for nan/inf: SNA, else its minimum (else 0)."""
+    if lim.has_sna:
+        return contract.SNA
+    return lim.minimum if math.isfinite(lim.minimum) else 0.0
+
+
+def _clamped(clamps: tuple[tuple[str, float, float, object], ...], signals: dict[str, object]) -> dict[str, object]:
+    out: dict[str, object] = {}
+    for name, lo, hi, not_finite in clamps:
+        if name not in signals:
+            continue
+        v = signals[name]
+        if type(v) is str:
+            out[name] = v
+            continue
+        x = float(v)  # type: ignore[arg-type]
+        if not _isfinite(x):
+            out[name] = not_finite
+        elif x < lo:
+            out[name] = lo
+        elif x > hi:
+            out[name] = hi
+        else:
+            out[name] = x
+    return out
 
 
 def _kind_problem(msg: can.Message) -> str:
@@ -121,6 +150,13 @@ class Codec:
             )
             for m in self.db.messages
         }
+        # Per message name, what encode needs: the message, its E2E signal names and, per
+        # signal, (name, minimum, maximum, the value sent for nan/inf).
+        self._encoders = {
+            m.name: (m, *self._e2e[m.name], tuple((lim.name, lim.minimum, lim.maximum, _not_finite(lim))
+                                                  for lim in self._limits[m.name]))
+            for m in self.db.messages
+        }
 
     @staticmethod
     def _signal_limits(message: Message) -> tuple[_SignalLimits, ...]:
@@ -195,23 +231,6 @@ class Codec:
 
     # -- outputs ----------------------------------------------------------------
 
-    def _sanitise(self, name: str, signals: dict[str, object]) -> dict[str, object]:
-        """NaN/inf -> SNA (or the minimum), out of range -> clamped to the DBC range."""
-        out: dict[str, object] = {}
-        for lim in self._limits[name]:
-            if lim.name not in signals:
-                continue
-            v = signals[lim.name]
-            if isinstance(v, str):
-                out[lim.name] = v
-                continue
-            x = float(v)  # type: ignore[arg-type]
-            if not math.isfinite(x):
-                out[lim.name] = contract.SNA if lim.has_sna else (lim.minimum if math.isfinite(lim.minimum) else 0.0)
-            else:
-                out[lim.name] = min(max(x, lim.minimum), lim.maximum)
-        return out
-
     def encode(
         self,
         name: str,
@@ -225,19 +244,20 @@ class Codec:
         computed after the payload is packed. Non-finite values become SNA, others
         are clamped to the DBC's range, so encoding never fails on a bad estimate.
         """
-        message = self.message(name)
-        crc_name, counter_name = self._e2e[name]
-        values = self._sanitise(name, signals)
+        try:
+            message, crc_name, counter_name, clamps = self._encoders[name]
+        except KeyError as exc:
+            raise DatabaseError(f"DBC has no message {name}") from exc
+        values = _clamped(clamps, signals)
         if counter_name is not None:
             if counter is None:
-                counter = self._counters.get(name, -1)
-                counter = e2e.next_counter(counter)
+                counter = e2e.next_counter(self._counters.get(name, -1))
                 self._counters[name] = counter
             values[counter_name] = counter
         if crc_name is not None:
             values[crc_name] = 0
         try:
-            # _sanitise has put every value inside the DBC range (or made it SNA), so
+            # _clamped has put every value inside the DBC range (or made it SNA), so
             # cantools' own range assertion (strict=True) would only repeat that check.
             data = bytearray(message.encode(values, strict=False, padding=False))
         except Exception as exc:  # cantools' encode errors have no common base
