@@ -7,7 +7,10 @@ time. The daemon thread's CPU time is read from its own CPU clock, so the
 player's work is not counted. Also reports the output periods (median, p99 of
 the deviation from the cycle time) and the late ticks.
 
-    .venv/bin/python benchmarks/bench_live.py [--seconds 10]
+This VM's run-to-run spread is about +-10 %, so the figure is the median of
+``--runs`` runs, each with a fresh daemon.
+
+    .venv/bin/python benchmarks/bench_live.py [--seconds 10] [--runs 3]
 """
 
 from __future__ import annotations
@@ -32,18 +35,31 @@ TARGET = 0.10  # of one core
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--seconds", type=float, default=10.0)
+    ap.add_argument("--seconds", type=float, default=10.0, help="length of each run")
+    ap.add_argument("--runs", type=int, default=3, help="runs; the figure is their median")
     ap.add_argument("--pre-drain-ms", type=float, default=None,
                     help="daemon.pre_drain_ms (default: the setting's default)")
     args = ap.parse_args()
-
     codec = Codec()
+    fractions, ok = [], True
+    for run in range(1, args.runs + 1):
+        print(f"-- run {run} of {args.runs}")
+        fraction, code = run_once(codec, args.seconds, args.pre_drain_ms, f"bench-live-{os.getpid()}-{run}")
+        fractions.append(fraction)
+        ok = ok and code == 0
+    median = float(np.median(fractions))
+    print(f"daemon CPU, median of {args.runs} runs: {median:.3f} of one core (runs: "
+          f"{', '.join(f'{f:.3f}' for f in fractions)}; target <= {TARGET:.2f}: {'met' if median <= TARGET else 'NOT met'})")
+    return 0 if ok else 1
+
+
+def run_once(codec: Codec, seconds: float, pre_drain_ms: float | None, channel: str) -> tuple[float, int]:
+    """One run: (the daemon thread's CPU as a fraction of one core, the daemon's exit code)."""
     pot = codec.message("PotAngle").frame_id
-    frames = [m for m in iter_frames(simulate("bench", seconds=args.seconds + 1.0, seed=3)) if m.arbitration_id != pot]
-    channel = f"bench-live-{os.getpid()}"
+    frames = [m for m in iter_frames(simulate("bench", seconds=seconds + 1.0, seed=3)) if m.arbitration_id != pot]
     overrides = {"bus.interface": "virtual", "bus.channel": channel, "daemon.log_level": "warning"}
-    if args.pre_drain_ms is not None:
-        overrides["daemon.pre_drain_ms"] = args.pre_drain_ms
+    if pre_drain_ms is not None:
+        overrides["daemon.pre_drain_ms"] = pre_drain_ms
     settings = load_settings(overrides=overrides)
     daemon = Daemon(settings)
     result: dict[str, int] = {}
@@ -52,30 +68,32 @@ def main() -> int:
     daemon.ready.wait(10.0)
     clock_id = time.pthread_getcpuclockid(thread.ident)
 
+    # One bus for the rig (sensor frames out, outputs logged), as on a bench where one
+    # interface does both: the virtual bus deep-copies every frame sent into the queue of
+    # every other bus on the channel, in the sender's thread, so each extra bus would
+    # charge the daemon a copy per output frame that SocketCAN does not make.
     outputs: list[tuple[int, float]] = []
-    rec = can.Bus(interface="virtual", channel=channel,
+    rig = can.Bus(interface="virtual", channel=channel, preserve_timestamps=True,
                   can_filters=[{"can_id": 0x200, "can_mask": 0x700, "extended": False}])
     stop = threading.Event()
 
     def record() -> None:
         while not stop.is_set():
-            msg = rec.recv(0.05)
+            msg = rig.recv(0.05)
             if msg is not None:
                 outputs.append((msg.arbitration_id, msg.timestamp))
 
     recorder = threading.Thread(target=record, name="recorder")
     recorder.start()
-    player = can.Bus(interface="virtual", channel=channel, preserve_timestamps=True)
 
     cpu0, wall0 = time.clock_gettime(clock_id), time.monotonic()
-    replay = play(player, frames[: int(3000 * args.seconds)], stamp=True, batch_s=0.002)
+    replay = play(rig, frames[: int(3000 * seconds)], stamp=True, batch_s=0.002)
     cpu1, wall1 = time.clock_gettime(clock_id), time.monotonic()
     daemon.request_stop()
     thread.join(5.0)
     stop.set()
     recorder.join(2.0)
-    player.shutdown()
-    rec.shutdown()
+    rig.shutdown()
 
     fraction = (cpu1 - cpu0) / (wall1 - wall0)
     print(f"input frames: {replay.sent} in {wall1 - wall0:.2f} s ({replay.sent / (wall1 - wall0):.0f}/s, 3 sensors at 1 kHz)")
@@ -95,7 +113,7 @@ def main() -> int:
     print(f"pre-drain {daemon.scheduler.drain_s * 1e3:g} ms; late ticks (> {settings.daemon.overrun_ms} ms): {daemon.scheduler.total_overruns}; "
           f"inputs used {c.inputs_used}, e2e errors {c.e2e_errors}, lost {c.frames_lost}; "
           f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} CPUs")
-    return 0 if result.get("code") == 0 else 1
+    return fraction, result.get("code", 1)
 
 
 if __name__ == "__main__":
