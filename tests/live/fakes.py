@@ -193,6 +193,9 @@ class FakePipeline:
     def next_due(self) -> float:
         return min(self.due.values()) if self.due else math.inf
 
+    def tick_iter(self, now: float) -> list[can.Message]:
+        return self.tick(now)
+
     def tick(self, now: float) -> list[can.Message]:
         if self.tick_raises is not None:
             raise self.tick_raises

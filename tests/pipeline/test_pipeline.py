@@ -42,6 +42,17 @@ def test_every_output_at_its_cycle_time_and_e2e_valid(sensors):
     assert all((b - a) % 15 == 1 for a, b in zip(counters, counters[1:]))
 
 
+def test_frames_due_together_leave_in_can_priority_order(sensors):
+    """TiltEstimate (the lowest ID) first in every tick, never behind diagnostics."""
+    p = Pipeline(load_settings())
+    p.start(0.0)
+    ticks = [p.tick(0.01 * k + 1e-9) for k in range(101)]  # a live tick starts at or after its deadline
+    full = ticks[0]
+    assert len(full) == 9
+    assert [f.arbitration_id for f in full] == sorted(f.arbitration_id for f in full)
+    assert all(t[0].arbitration_id == 0x200 for t in ticks)
+
+
 def test_status_init_until_inputs_then_ok(sensors):
     p = Pipeline(load_settings())
     p.start(0.0)

@@ -2,6 +2,8 @@
 
 import math
 
+import pytest
+
 from tiltcan.pipeline.schedule import OutputSchedule
 
 
@@ -25,6 +27,27 @@ def test_coinciding_cycles_are_due_together_and_in_order():
     assert [n for _, n in s.take_due(0.0)] == ["A", "D", "E"]  # sorted by time, then name
     assert [n for _, n in s.take_due(0.01)] == ["E"]
     assert sorted(n for _, n in s.take_due(0.02)) == ["A", "E"]
+
+
+def test_messages_due_together_come_out_by_priority_then_name():
+    s = OutputSchedule({"E": 0.01, "A": 0.02, "D": 0.1, "B": 0.1}, priority={"E": 0x200, "A": 0x210, "D": 0x220, "B": 0x220})
+    s.start(5.0)
+    assert [n for _, n in s.take_due(5.0)] == ["E", "A", "B", "D"]
+    for k in range(1, 10):
+        s.take_due(5.0 + 0.01 * k + 1e-9)
+    # 10 x 0.01 and 1 x 0.1 need not be the same double: still one instant, in priority order
+    assert [n for _, n in s.take_due(5.1 + 1e-9)] == ["E", "A", "B", "D"]
+    # late by more than a period: each message once, the earlier due time first
+    out = s.take_due(5.135)
+    assert [n for _, n in out] == ["E", "A"] and out[0][0] == pytest.approx(5.11) and out[1][0] == pytest.approx(5.12)
+
+
+def test_late_by_exactly_whole_periods_skips_to_the_first_due_time_after_now():
+    s = OutputSchedule({"E": 0.01})
+    s.start(5.0)
+    s.take_due(5.0)
+    assert s.take_due(5.1) == [(pytest.approx(5.01), "E")]
+    assert s.next_due() > 5.1 and s.next_due() == pytest.approx(5.11)
 
 
 def test_period_change_keeps_the_next_due_time():

@@ -15,7 +15,7 @@ import gc
 import logging
 import signal
 import threading
-from typing import Any, Callable
+from typing import Any, Callable, Iterable
 
 import can
 
@@ -155,9 +155,7 @@ class Daemon:
         return code
 
     def _turn(self) -> None:
-        out = self.scheduler.step(self._drain)
-        if out:
-            self._send(out)
+        self._send(self.scheduler.step(self._drain))  # each frame sent as soon as it is encoded
 
     def _drain(self) -> None:
         """Handle every frame received since the last tick (bounded per turn).
@@ -197,7 +195,7 @@ class Daemon:
         except FrameError:
             c.bad_frames += 1  # the pipeline counts these itself; never fatal
 
-    def _send(self, frames: list[can.Message]) -> None:
+    def _send(self, frames: Iterable[can.Message]) -> None:
         c = self.counters
         for msg in frames:
             result = self.bus.send(msg)

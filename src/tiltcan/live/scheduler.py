@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Callable, Protocol
+from typing import Callable, Iterable, Protocol
 
 import can
 
@@ -24,7 +24,7 @@ class Schedule(Protocol):
 
     def next_due(self) -> float: ...
 
-    def tick(self, now: float) -> list[can.Message]: ...
+    def tick_iter(self, now: float) -> Iterable[can.Message]: ...
 
     def note_overrun(self) -> None: ...
 
@@ -63,12 +63,12 @@ class Scheduler:
         due = self.schedule.next_due()
         return due if math.isfinite(due) else -math.inf
 
-    def poll(self, now: float) -> list[can.Message] | None:
+    def poll(self, now: float) -> Iterable[can.Message] | None:
         """Tick if the deadline has come at ``now``: the frames to send, else None."""
         due = self.next_deadline()
         if now < due:
             return None
-        out = self.schedule.tick(now)
+        out = self.schedule.tick_iter(now)
         late = now - due if self.started else 0.0
         self.started = True
         self.total_ticks += 1
@@ -82,7 +82,7 @@ class Scheduler:
             stats.overruns += 1
         return out
 
-    def step(self, drain: Callable[[], None] | None = None) -> list[can.Message]:
+    def step(self, drain: Callable[[], None] | None = None) -> Iterable[can.Message]:
         """One turn: sleep until the next absolute deadline (``clock.sleep_until``),
         run ``drain`` (the daemon handles the frames received meanwhile, so the tick
         sees every frame stamped up to now), then tick. Returns the frames the tick
@@ -102,7 +102,7 @@ class Scheduler:
         if drain is not None:
             drain()
         out = self.poll(clock.monotonic())
-        return out if out is not None else []
+        return out if out is not None else ()
 
     def take_stats(self) -> TickStats:
         """The stats since the last call, and reset them."""

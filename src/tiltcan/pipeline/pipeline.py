@@ -10,7 +10,7 @@ fixed-rate scheduler, ``tiltcan demo`` with a simulation; all three share this c
 from __future__ import annotations
 
 import math
-from typing import Callable
+from typing import Callable, Iterator
 
 import can
 
@@ -67,7 +67,9 @@ class Pipeline:
         sinks = {"pendulum": self._to_pendulum, "gyro": self._to_gyro, "accel": self._to_accel, "pot": self._to_pot}
         # Per input ID: (input name, its state, where its values go), one lookup per frame.
         self._routes = {fid: (n, self.inputs[n], sinks[n]) for fid, n in self._input_of_id.items()}
-        self.schedule = OutputSchedule(self._periods(settings))
+        # Frames due together go out in CAN priority order (lowest ID first), as the bus
+        # would arbitrate them: TiltEstimate first, never queued behind diagnostics.
+        self.schedule = OutputSchedule(self._periods(settings), {m.name: m.frame_id for m in self.codec.db.messages})
         self._builders: dict[str, Callable[[Estimates], dict[str, object]]] = {}
         for name in (s.name for s in self.schedule.slots):
             self._builders[name] = self._builder_for(name)
@@ -189,18 +191,30 @@ class Pipeline:
         return self.schedule.next_due()
 
     def tick(self, now: float) -> list[can.Message]:
-        """Every output frame due at or before ``now``, each stamped with its due time."""
+        """Every output frame due at or before ``now``, each stamped with its due time,
+        in priority order (lowest CAN ID first)."""
+        return list(self.tick_iter(now))
+
+    def tick_iter(self, now: float) -> Iterator[can.Message]:
+        """:meth:`tick`, encoding each frame only when the caller takes it: the live loop
+        sends TiltEstimate before the frames due with it are encoded. The schedule, the
+        status and the snapshot of the estimates are taken here, at once."""
         self.schedule.start(now)
         due = self.schedule.take_due(now)
         if not due:
-            return []
+            return iter(())
         est = self.bank.estimates()
-        self._update_status(due[-1][0], est)
+        self._update_status(max(t for t, _ in due), est)
         if self.bank.take_asin_saturated():
             self._asin_latched = True
-        out = [self.codec.encode(name, self._builders[name](est), t_due) for t_due, name in due]
-        self.counters.frames_out += len(out)
-        return out
+        return self._encode_due(due, est)
+
+    def _encode_due(self, due: list[tuple[float, str]], est: Estimates) -> Iterator[can.Message]:
+        encode, builders, counters = self.codec.encode, self._builders, self.counters
+        for t_due, name in due:
+            msg = encode(name, builders[name](est), t_due)
+            counters.frames_out += 1
+            yield msg
 
     def _missing(self, now: float) -> frozenset[str]:
         return self.inputs.missing(now, self.schedule.started if self.schedule.started is not None else now)

@@ -31,8 +31,10 @@ class OutputSchedule:
     skipped cycles are counted in ``skipped``).
     """
 
-    def __init__(self, periods: dict[str, float]) -> None:
+    def __init__(self, periods: dict[str, float], priority: dict[str, int] | None = None) -> None:
         self.slots = [Slot(n, p) for n, p in periods.items()]
+        # Messages due together come out in this order (lowest first; then by name).
+        self.priority = dict(priority or {})
         self.started: float | None = None
         self.skipped = 0
         self._next = math.inf  # earliest due time, kept current by every change
@@ -56,7 +58,7 @@ class OutputSchedule:
         return self._next
 
     def take_due(self, now: float) -> list[tuple[float, str]]:
-        """(due time, message) of every message due at or before ``now``, by time."""
+        """(due time, message) of every message due at or before ``now``, by time, then priority."""
         if now < self._next:
             return []
         due = []
@@ -70,12 +72,20 @@ class OutputSchedule:
                 t = anchor + k * period
                 if t <= now:  # late by more than a period: skip, don't bunch
                     missed = math.floor((now - t) / period) + 1
-                    self.skipped += missed
                     k += missed
                     t = anchor + k * period
+                    while t <= now:  # the floor above can fall one short by rounding
+                        k += 1
+                        missed += 1
+                        t = anchor + k * period
+                    self.skipped += missed
                 slot.k = k
             if t < earliest:
                 earliest = t
-        due.sort()
+        if len(due) > 1:
+            # by due time (to the microsecond: multiples of different periods can differ in
+            # the last bit), then priority, so a frame never waits behind a less urgent one
+            prio = self.priority
+            due.sort(key=lambda d: (round(d[0], 6), prio.get(d[1], 0), d[1]))
         self._next = earliest
         return due
