@@ -85,6 +85,8 @@ def main() -> None:
         print(f"  kalman.measurement={m:9s}            {bench_bank(s, evs):6.2f}")
     s = dataclasses.replace(base, kalman=dataclasses.replace(base.kalman, update_hz=250.0))
     print(f"  default, kalman.update_hz=250             {bench_bank(s, evs):6.2f}")
+    s = dataclasses.replace(base, kalman=dataclasses.replace(base.kalman, engine="filterpy"))
+    print(f"  default, kalman.engine=filterpy           {bench_bank(s, evs):6.2f}")
     s = dataclasses.replace(base, output_filter=OutputFilterSettings(enabled=True))
     print(f"  default + 51-tap FIR output filter        {bench_bank(s, evs):6.2f}")
 
@@ -100,9 +102,11 @@ def main() -> None:
     kf = TiltKalman(KalmanSettings())
     kf.on_gyro(-1.0, 0.0, True)
     print(f"  kalman gyro integration                   {bench_piece(lambda e: kf.on_gyro(e[0], e[2], False), gyro):6.2f}")
-    kf2 = TiltKalman(KalmanSettings())
-    kf2.on_gyro(-1.0, 0.0, True)
-    print(f"  kalman predict + update (filterpy)        {bench_piece(lambda e: (kf2.on_gyro(e[0] - 1e-4, 0.0, False), kf2.on_measurement(e[0], e[2])), pend):6.2f}")
+    for engine in ("floats", "filterpy"):
+        kf2 = TiltKalman(KalmanSettings(update_hz=0.0, engine=engine))  # predict + update at every call
+        kf2.on_gyro(-1.0, 0.0, True)
+        step = bench_piece(lambda e: (kf2.on_gyro(e[0] - 1e-4, 0.0, False), kf2.on_measurement(e[0], e[2])), pend)
+        print(f"  kalman predict + update, engine={engine:8s}  {step:6.2f}")
 
 
 if __name__ == "__main__":
