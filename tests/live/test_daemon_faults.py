@@ -186,7 +186,7 @@ def test_reload_applies_good_settings_and_keeps_old_on_error(caplog) -> None:
         return dataclasses.replace(d.settings, daemon=dataclasses.replace(d.settings.daemon, overrun_ms=7.0, pre_drain_ms=1.5))
 
     d, p = _daemon(clock, link, reload)
-    assert d.scheduler.drain_s == 0.0  # the default: one wake-up per tick
+    assert d.scheduler.drain_s == pytest.approx(0.001)  # the default
     clock.at(0.5, d.request_reload)
     clock.at(1.0, d.request_reload)
     _run_until(d, clock, 1.5)

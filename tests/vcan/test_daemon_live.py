@@ -111,7 +111,7 @@ def test_estimate_period_p99_within_ten_percent(replay, can_env):
 
     Natively that is the bound. In the UML guest one slow CPU is shared by the daemon,
     canplayer and candump, every system call goes through ptrace, and the guest itself
-    shares a host: measured p99 there was 11.0-11.4 ms over five runs (docs/benchmarks.md),
+    shares a host: measured p99 there was 10.8-11.05 ms over three runs (docs/benchmarks.md),
     so the guest asserts 30 % (still catching a bunched or drifting schedule, or frames
     queued behind each other) and the message reports the number."""
     job, _ = replay

@@ -26,9 +26,9 @@ class DaemonSettings:
         doc="a tick starting this late after its deadline counts as an overrun (DiagLoopOverrun)",
     )
     pre_drain_ms: float = setting(
-        0.0, unit="ms", min=0.0, max=5.0,
+        1.0, unit="ms", min=0.0, max=5.0,
         doc="also read the received frames this long before each output deadline, so the tick waits only for "
-            "the last ones: steadier output timing for one more wake-up per tick (0 = off)",
+            "the last ones: half the output jitter for one more (short) wake-up per tick (0 = off)",
     )
     status_interval_s: float = setting(1.0, unit="s", min=0.1, max=3600.0, doc="how often STATUS= (sd_notify) is updated")
     error_log_interval_s: float = setting(
