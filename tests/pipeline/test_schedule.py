@@ -1,6 +1,7 @@
 """The output schedule: exact multiples of the period, no drift, no bunching."""
 
 import math
+import random
 
 import pytest
 
@@ -58,3 +59,25 @@ def test_period_change_keeps_the_next_due_time():
     assert s.next_due() == 0.01
     s.take_due(0.01)
     assert s.next_due() == 0.01 + 0.05
+
+
+def test_a_tick_a_hair_before_a_due_time_never_skips_it():
+    """Late by several periods, with 'now' a few float steps before the next due time: the
+    division by the period can round up there, yet that due time must not be skipped
+    (the previous arithmetic skipped it 112 times in 200,000 such ticks)."""
+    rng = random.Random(5)
+    for _ in range(50000):
+        period = rng.choice((0.01, 0.02, 0.1))
+        anchor = rng.uniform(0.0, 100.0)
+        s = OutputSchedule({"M": period})
+        s.start(anchor)
+        s.take_due(anchor)
+        j = rng.randint(3, 40)
+        due_j = anchor + j * period
+        now = due_j
+        for _ in range(rng.randint(1, 4)):
+            now = math.nextafter(now, -math.inf)
+        out = s.take_due(now)  # late: sends once, skips to the first due time after now
+        assert len(out) == 1
+        assert now < s.next_due() <= due_j, (anchor, period, j)
+        assert s.skipped == j - 2  # due times 1 .. j-1: the first sent, the others skipped

@@ -71,21 +71,23 @@ class OutputSchedule:
                 k = slot.k + 1
                 t = anchor + k * period
                 if t <= now:  # late by more than a period: skip, don't bunch
-                    missed = math.floor((now - t) / period) + 1
-                    k += missed
-                    t = anchor + k * period
-                    while t <= now:  # the floor above can fall one short by rounding
+                    # the first k with anchor + k * period > now; the division can round
+                    # either way, so settle it on the due times themselves
+                    first = slot.k + 1
+                    k = max(first, math.floor((now - anchor) / period) + 1)
+                    while k > first and anchor + (k - 1) * period > now:
+                        k -= 1
+                    while anchor + k * period <= now:
                         k += 1
-                        missed += 1
-                        t = anchor + k * period
-                    self.skipped += missed
+                    t = anchor + k * period
+                    self.skipped += k - first
                 slot.k = k
             if t < earliest:
                 earliest = t
         if len(due) > 1:
             # by due time (to the microsecond: multiples of different periods can differ in
             # the last bit), then priority, so a frame never waits behind a less urgent one
-            prio = self.priority
-            due.sort(key=lambda d: (round(d[0], 6), prio.get(d[1], 0), d[1]))
+            prio, t0 = self.priority, self.started or 0.0
+            due.sort(key=lambda d: (round(d[0] - t0, 6), prio.get(d[1], 0), d[1]))
         self._next = earliest
         return due
