@@ -111,11 +111,12 @@ def test_estimate_period_p99_within_ten_percent(replay, can_env):
 
     Natively that is the bound. In the UML guest one slow CPU is shared by the daemon,
     canplayer and candump, every system call goes through ptrace, and the guest itself
-    shares a host: measured p99 there was 10.8-11.05 ms over three runs (docs/benchmarks.md),
-    so the guest asserts 30 % (still catching a bunched or drifting schedule, or frames
-    queued behind each other) and the message reports the number."""
+    shares a host: measured p99 there was 10.8-11.4 ms with the host otherwise idle and
+    15-17 ms with other tests busy on the host's two CPUs (docs/benchmarks.md), so the
+    guest asserts 50 % (still catching a bunched or drifting schedule) and the message
+    reports the number."""
     job, _ = replay
-    limit = 0.10 if can_env.name == "native" else 0.30
+    limit = 0.10 if can_env.name == "native" else 0.50
     ev = _events(job)
     ts = np.array([f.t for f in fr.read_log(job.dir / "rec.log")
                    if f.can_id == EST and ev["play"] <= f.t <= ev["played"]])

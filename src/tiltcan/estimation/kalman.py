@@ -21,9 +21,9 @@ for the 2x2 case in plain floats (eq. numbers beside each line), ``filterpy`` ha
 F, B, Q, H, R to filterpy's ``KalmanFilter`` -- the reference, kept selectable and
 checked against the float engine in the tests (x and P to 1e-9). The float engine
 is the default because numpy's per-call overhead dominates 2x2 algebra: filterpy's
-predict + update costs 35 us hot and ~300 us right after the live loop wakes up on
-this machine, 0.02 of a core at 50 Hz, against ~2 us for the floats
-(docs/benchmarks.md).
+predict + update costs 20 us back to back and ~300 us right after the live loop
+wakes up on this machine (0.02 of a core at 50 Hz), the floats 1.1 us
+(benchmarks/bench_estimation.py, docs/benchmarks.md).
 
 Either way predict/update run once per measurement, not per 1 kHz gyro sample:
 between measurements the gyro is integrated in plain floats (trapezoid between
