@@ -225,3 +225,19 @@ def test_wall_clock_steps_do_not_disturb_the_time_base() -> None:
     assert 1 <= d.timebase.fixups <= 20  # frames stamped before a step, read after it
     times = _fast_times(link)
     assert len(times) == pytest.approx(40, abs=1)  # outputs unaffected by the steps
+
+
+def test_rejected_input_frames_are_logged_with_their_reason_once_per_status_interval(caplog) -> None:
+    clock = FakeClock(0.0)
+    link = FakeLink(clock)
+    for i in range(40):  # 2 s of a pendulum frame with 3 bytes instead of 8, every 50 ms
+        link.schedule(0.05 * i + 0.001, can.Message(arbitration_id=0x100, data=bytes(3), is_extended_id=False))
+    settings = load_settings(overrides={"bus.interface": "fake"})
+    d = Daemon(settings, bus_factory=link.factory, clock=clock, notifier=RecordingNotifier(clock))
+    with caplog.at_level(logging.WARNING, logger="tiltcan.live.daemon"):
+        _run_until(d, clock, 2.5)
+    lines = [r.getMessage() for r in caplog.records if r.getMessage().startswith("rejected input frames")]
+    assert 2 <= len(lines) <= 3, lines  # one report per second while it lasts, then silence
+    assert all("pendulum: DLC 3, PendulumAngle has 8" in line for line in lines), lines
+    reported = sum(int(line.rsplit("(", 1)[1].rstrip(")")) for line in lines)
+    assert reported == d.pipeline.counters.invalid_frames == 40

@@ -84,6 +84,21 @@ def test_small_lateness_is_not_an_overrun() -> None:
     assert sched.take_stats().max_late_s == pytest.approx(0.004)
 
 
+def test_frames_arriving_during_a_long_drain_keep_their_order() -> None:
+    """'now' is sampled when a drain starts; a frame stamped 5 ms into a slow drain is
+    newer than that 'now', not from the future: it keeps its own time, after the frame
+    of the same sensor read just before it."""
+    clock = FakeClock(10.0)
+    tb = TimeBase(clock)  # now = 10.000
+    clock.advance_to(10.0015)
+    a = tb.to_monotonic(clock.wall())  # within the 2 ms tolerance: its own time
+    clock.advance_to(10.0065)  # the drain is slow (a first-frame import, a loaded guest)
+    b = tb.to_monotonic(clock.wall())
+    assert a == pytest.approx(10.0015)
+    assert b == pytest.approx(10.0065) and b > a
+    assert tb.fixups == 0
+
+
 def test_timebase_maps_wall_stamps_and_survives_steps() -> None:
     clock = FakeClock(10.0)
     tb = TimeBase(clock)

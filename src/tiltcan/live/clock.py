@@ -87,6 +87,12 @@ class TimeBase:
         """A frame timestamp (wall-clock base) in the monotonic base."""
         mapped = stamp - self.offset
         now = self.now
+        if mapped > now + self._future:
+            # Frames kept arriving while a long drain ran: 'now' is stale, not the stamp.
+            # Giving this frame the stale 'now' could put it before a frame of the same
+            # input mapped a moment ago (then rejected as "timestamp went back").
+            now = self.update()
+            mapped = stamp - self.offset
         if mapped > now + self._future or mapped < now - self._max_age:
             self.fixups += 1
             return now

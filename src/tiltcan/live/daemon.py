@@ -75,6 +75,7 @@ class Daemon:
         self._stop = threading.Event()
         self._reload = threading.Event()
         self.exit_reason = ""
+        self._reported_reasons: dict[str, int] = {}
         self.ready = threading.Event()  # set once READY=1 would be sent (tests wait on it)
 
     # -- control (signal handlers and tests) --------------------------------------
@@ -224,9 +225,21 @@ class Daemon:
         if now >= self._next_status:
             self._next_status = now + self.settings.daemon.status_interval_s
             self.counters.roll(now)
+            self._log_rejections()
             if n.enabled:
                 n.status(status_line(self))
             self.scheduler.take_stats()
+
+    def _log_rejections(self) -> None:
+        """Once per status interval at most: which input frames were rejected since the last report, and why."""
+        reasons = getattr(self.pipeline, "reasons", None)
+        if not reasons:
+            return
+        last = self._reported_reasons
+        new = {why: n - last.get(why, 0) for why, n in reasons.items() if n != last.get(why, 0)}
+        if new:
+            self._reported_reasons = dict(reasons)
+            log.warning("rejected input frames: %s", ", ".join(f"{why} ({n})" for why, n in sorted(new.items())))
 
     # -- SIGHUP -------------------------------------------------------------------
     def reload(self) -> bool:
