@@ -22,7 +22,8 @@ from tiltcan.estimation.settings import ESTIMATORS, MEASUREMENTS, EstimationSett
 _NAN = math.nan
 _isfinite = math.isfinite
 _INF = math.inf
-INPUTS = frozenset({"pendulum", "gyro", "accel"})
+# Kalman measurements taken from a pendulum sample, in the order on_pendulum offers them
+_PENDULUM_MEASUREMENTS = ("pendulum", "alg1", "alg2", "alg3", "model")
 
 _MEASUREMENT_REQUIRES: dict[str, frozenset[str]] = {
     "accel": frozenset({"accel"}),
@@ -113,9 +114,12 @@ class EstimatorBank:
         self._lever = s.pendulum.lever
         a3 = s.alg3
         self.set_alg3_params(a3.k, a3.l, a3.m, a3.n)
-        self._measurement = s.kalman.measurement
         if s.kalman.measurement not in MEASUREMENTS:
             raise ValueError(f"unknown Kalman measurement {s.kalman.measurement!r}")
+        # which value of a pendulum sample the Kalman filter measures (-1: none, it is the accel)
+        m = s.kalman.measurement
+        self._z_index = _PENDULUM_MEASUREMENTS.index(m) if m in _PENDULUM_MEASUREMENTS else -1
+        self._z_accel = m == "accel"
         self._kalman.configure(s.kalman)
         self._pmodel.configure(s.pendulum)
         of = s.output_filter
@@ -176,17 +180,9 @@ class EstimatorBank:
             alg[1] = alg[2] = self._model = _NAN
         if c1:
             self._asin_saturated = True
-        m = self._measurement
-        if m == "model":
-            self._kalman.on_measurement(t, self._model)
-        elif m == "alg2":
-            self._kalman.on_measurement(t, alg[1])
-        elif m == "pendulum":
-            self._kalman.on_measurement(t, phi_deg)
-        elif m == "alg1":
-            self._kalman.on_measurement(t, alg[0])
-        elif m == "alg3":
-            self._kalman.on_measurement(t, alg[2])
+        i = self._z_index
+        if i >= 0:
+            self._kalman.on_measurement(t, (phi_deg, alg[0], alg[1], alg[2], self._model)[i])
 
     def on_gyro(self, t: float, rate_dps: float) -> None:
         gch = self._gch
@@ -206,7 +202,7 @@ class EstimatorBank:
             self._filter.advance(t, self._held())
         self._accel_t = t
         self._accel = theta = accel_tilt(ax, ay)  # eq. 1
-        if self._measurement == "accel":
+        if self._z_accel:
             self._kalman.on_measurement(t, theta)
 
     # -- outputs ------------------------------------------------------------------
@@ -230,7 +226,7 @@ class EstimatorBank:
             alg3=angles[4],
             kalman=angles[5],
             model=angles[6],
-            rate=g - (bias if bias == bias else 0.0),
+            rate=g - kalman.bias_or_zero,
             gyro_bias=bias,
             k=self._k,
             l=self._l,

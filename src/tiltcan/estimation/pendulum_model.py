@@ -29,10 +29,9 @@ from __future__ import annotations
 
 import math
 
+from tiltcan.estimation.algorithms import DEG, RAD
 from tiltcan.estimation.settings import PendulumSettings
 
-DEG = math.pi / 180.0
-RAD = 180.0 / math.pi
 
 
 class PendulumModel:

@@ -20,7 +20,7 @@ from typing import Any, Callable, Iterable
 import can
 
 from tiltcan.config import Settings
-from tiltcan.errors import FrameError, TiltcanError
+from tiltcan.errors import TiltcanError
 from tiltcan.live.busio import BusFactory, BusManager, SendResult, default_factory, error_classes
 from tiltcan.live.clock import Clock, SystemClock, TimeBase
 from tiltcan.live.logsetup import RateLimiter, set_level
@@ -191,10 +191,7 @@ class Daemon:
             return
         c.rx += 1
         msg.timestamp = self.timebase.to_monotonic(msg.timestamp)
-        try:
-            self.pipeline.feed(msg)
-        except FrameError:
-            c.bad_frames += 1  # the pipeline counts these itself; never fatal
+        self.pipeline.feed(msg)  # counts and flags bad frames itself, never raises for them
 
     def _send(self, frames: Iterable[can.Message]) -> None:
         c = self.counters

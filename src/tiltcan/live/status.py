@@ -17,7 +17,6 @@ class LiveCounters:
     tx_dropped: int = 0    # transmit queue full
     tx_down: int = 0       # not sent: bus down
     ignored: int = 0       # frames not on an input ID (software-filtered interfaces)
-    bad_frames: int = 0    # FrameError raised by the pipeline
     error_frames: int = 0
     error_classes: dict[str, int] = field(default_factory=dict)
     loop_errors: int = 0

@@ -78,6 +78,7 @@ class Pipeline:
         self._initialised = False
         self._asin_latched = False
         self._missing_now: frozenset[str] = frozenset(INPUT_MESSAGE)
+        self._primary_now = math.nan
         self.last_pot = math.nan  # the rig's reference tilt, deg (not an estimator input)
 
     # -- configuration -----------------------------------------------------------
@@ -221,7 +222,7 @@ class Pipeline:
 
     def _update_status(self, now: float, est: Estimates) -> None:
         self._missing_now = self._missing(now)
-        primary = est.value(self.settings.estimation.primary)
+        self._primary_now = primary = est.value(self.settings.estimation.primary)
         needed_seen = all(self.inputs[n].seen for n in self._needed)
         if not self._initialised:
             if needed_seen and math.isfinite(primary):
@@ -243,8 +244,9 @@ class Pipeline:
         if name == "TiltEstimate":
             return self._estimate_signals
         if name.startswith("TiltAlgorithms"):
-            signals = [s.name for s in self.codec.message(name).signals if s.name in _ALGORITHM_SIGNALS]
-            return lambda est: self._algorithm_signals(est, signals)
+            pairs = [(s.name, _ALGORITHM_SIGNALS[s.name]) for s in self.codec.message(name).signals
+                     if s.name in _ALGORITHM_SIGNALS]  # (signal, the estimate it carries)
+            return lambda est: self._algorithm_signals(est, pairs)
         if name.startswith("TiltDiag"):
             return self._diag_signals
         if name.startswith("TiltParams"):
@@ -256,15 +258,12 @@ class Pipeline:
         gyro_ok = "gyro" not in self._missing_now and self.inputs["gyro"].seen
         return {
             "TiltStatus": self.status,
-            "TiltAngle": est.value(self.settings.estimation.primary) if ok else math.nan,
+            "TiltAngle": self._primary_now if ok else math.nan,  # this tick's, from _update_status
             "TiltRate": est.rate if gyro_ok else math.nan,
         }
 
-    def _algorithm_signals(self, est: Estimates, signals: list[str]) -> dict[str, object]:
-        return {
-            s: est.value(_ALGORITHM_SIGNALS[s]) if self._available(_ALGORITHM_SIGNALS[s]) else math.nan
-            for s in signals
-        }
+    def _algorithm_signals(self, est: Estimates, pairs: list[tuple[str, str]]) -> dict[str, object]:
+        return {signal: est.value(name) if self._available(name) else math.nan for signal, name in pairs}
 
     def _diag_signals(self, est: Estimates) -> dict[str, object]:
         c, missing = self.counters, self._missing_now
