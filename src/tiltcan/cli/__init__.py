@@ -46,7 +46,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_USAGE
     except TiltcanError as exc:
         print(f"tiltcan {args.command}: error: {exc}", file=sys.stderr)
-        return getattr(exc, "exit_code", EXIT_FAILURE)
+        return EXIT_FAILURE
     except KeyboardInterrupt:
         print(f"tiltcan {args.command}: interrupted", file=sys.stderr)
         return 130

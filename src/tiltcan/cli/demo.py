@@ -78,14 +78,14 @@ def _do_demo(args: argparse.Namespace) -> int:
         report = process_log(sim_log, tilt_log, settings)
     console.print(f"[bold]2. processed[/bold] {report.frames_in} frames -> {report.frames_out} output frames -> {tilt_log}")
 
-    series, bad = decode_outputs(read_frames(tilt_log))
+    frames = list(read_frames(tilt_log))
+    series, bad = decode_outputs(frames)
     scores = score(series, load_truth(summary.truth), settle_s=1.0)
     console.print(scores_table(scores, f"3. error against the simulated truth (primary = {settings.estimation.primary})"))
     if bad:
         console.print(f"[red]{bad} output frames failed E2E[/red]")
 
     codec = Codec()
-    frames = list(read_frames(tilt_log))
     estimate_id = codec.message("TiltEstimate").frame_id
     sample = [m for m in frames if m.arbitration_id == estimate_id][len(frames) // 20: len(frames) // 20 + 3]
     lines = [f"{_candump_line(m)}\n    {_cantools_text(codec, m)}" for m in sample]
@@ -106,7 +106,6 @@ def _do_demo(args: argparse.Namespace) -> int:
 def _plot(result, series, path: Path) -> Path | None:
     try:
         import matplotlib
-        import numpy as np
 
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
@@ -114,7 +113,6 @@ def _plot(result, series, path: Path) -> Path | None:
         return None
     fig, (top, bottom) = plt.subplots(2, 1, figsize=(11, 7), sharex=True)
     top.plot(result.t, result.theta_deg, "k", lw=2, label="true tilt")
-    spread = 1.0
     for name, style in (("TiltAccel", dict(color="0.7", lw=0.5)), ("TiltPendulum", dict(lw=0.9)),
                         ("TiltAlg2", dict(lw=0.9)), ("TiltAngle", dict(lw=1.4))):
         s = series.get(name)
@@ -123,10 +121,7 @@ def _plot(result, series, path: Path) -> Path | None:
         err = s.value - result.truth_at(s.t)
         top.plot(s.t, s.value, label=name, **style)
         bottom.plot(s.t, err, label=name, **style)
-        if name != "TiltAccel":
-            spread = max(spread, float(np.nanpercentile(np.abs(err), 99.5)))
     top.set_ylim(result.theta_deg.min() - 10, result.theta_deg.max() + 10)
-    bottom.set_ylim(-1.2 * spread, 1.2 * spread)
     top.set_ylabel("tilt, deg")
     top.legend(loc="upper right", fontsize=8)
     top.set_title(f"{result.scenario}, vibration {result.vibration}")

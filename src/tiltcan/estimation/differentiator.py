@@ -85,10 +85,6 @@ class LocalQuadratic:
         self._w = max(3, int(window))  # a quadratic needs three points
         self.reset()
 
-    @property
-    def window(self) -> int:
-        return self._w
-
     def reset(self) -> None:
         w = self._w
         self._t = [0.0] * w
@@ -197,10 +193,6 @@ class WindowSlope:
         self._y = [0.0] * (self._w + 1)
         self._i = 0
         self._n = 0
-
-    @property
-    def ready(self) -> bool:
-        return self._n > self._w
 
     def push(self, t: float, y: float) -> float:
         """Add a sample; returns the slope over the last ``w`` intervals (nan until full)."""

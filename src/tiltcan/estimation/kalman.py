@@ -184,13 +184,6 @@ class TiltKalman:
         self._r = settings.measurement_noise**2  # R
         self._period = 1.0 / settings.update_hz if settings.update_hz > 0.0 else 0.0
 
-    def reset(self) -> None:
-        self.initialised = False
-        self._gt = -math.inf
-        self._gv = _NAN
-        self._acc = self._acc_dt = 0.0
-        self._next_update = -math.inf
-
     # -- inputs -----------------------------------------------------------------
 
     def on_gyro(self, t: float, rate: float, gap: bool) -> None:

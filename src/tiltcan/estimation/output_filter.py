@@ -31,15 +31,10 @@ class OutputFilter:
         from scipy.signal import firwin  # only when the FIR is switched on
         self._h = firwin(self._taps, cutoff, fs=settings.rate_hz)[::-1].copy()  # reversed: dot with oldest-first window
         self._dt = 1.0 / settings.rate_hz
-        self._channels = channels
         self._buf = np.full((2 * self._taps, channels), math.nan)
         self._i = 0
         self._next = math.nan  # next grid time
         self.out = [math.nan] * channels
-
-    @property
-    def group_delay_s(self) -> float:
-        return 0.5 * (self._taps - 1) * self._dt
 
     def _push(self, held: list[float]) -> None:
         taps, i = self._taps, self._i

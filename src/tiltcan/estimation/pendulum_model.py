@@ -45,9 +45,6 @@ class PendulumModel:
     def configure(self, pendulum: PendulumSettings) -> None:
         self._k, self._l, self._j = pendulum.damping, pendulum.inertia, pendulum.lever
 
-    def reset(self) -> None:
-        self.started = False
-
     def step(self, t: float, rate_dps: float, restart: bool) -> None:
         """Advance to time ``t`` with the bias-corrected body rate (deg/s) measured there."""
         u = rate_dps * DEG

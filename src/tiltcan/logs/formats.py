@@ -59,11 +59,7 @@ def read_frames(path: Path | str) -> Iterator[can.Message]:
             for msg in reader:
                 count += 1
                 yield msg
-    except LogFormatError:
-        raise
-    except (UnicodeDecodeError, ValueError, IndexError, KeyError, EOFError, OSError) as exc:
-        raise LogFormatError(f"input log {path}: unreadable after frame {count}: {exc}") from exc
-    except Exception as exc:  # e.g. struct.error in a truncated BLF
+    except Exception as exc:  # python-can's readers: ValueError, OSError, struct.error in a truncated BLF, ...
         raise LogFormatError(f"input log {path}: unreadable after frame {count}: {exc}") from exc
 
 

@@ -57,7 +57,6 @@ def process_log(
     source: Path | str,
     target: Path | str,
     settings: Settings,
-    on_input: Callable[[can.Message], None] | None = None,
 ) -> ProcessReport:
     """Run the pipeline over the log ``source`` and write its outputs to ``target``."""
     pipeline = Pipeline(settings)
@@ -70,8 +69,6 @@ def process_log(
             report.first_time = msg.timestamp
             channel.append(msg.channel)
         report.last_time = msg.timestamp
-        if on_input is not None:
-            on_input(msg)
 
     with FrameWriter(target) as writer:
         for out in run_frames(pipeline, frames, seen):

@@ -185,9 +185,6 @@ class Codec:
     def message_by_id(self, frame_id: int) -> Message | None:
         return self._by_id.get(frame_id)
 
-    def names(self) -> list[str]:
-        return list(self._by_name)
-
     # -- inputs -----------------------------------------------------------------
 
     def decode(self, msg: can.Message, check_values: bool = True, verify_e2e: bool = True) -> Decoded:

@@ -44,11 +44,6 @@ def crc_ok(can_id: int, data: bytes | bytearray) -> bool:
     return crc_of(can_id, data) == data[0]
 
 
-def counter_of(data: bytes) -> int:
-    """The alive counter: low nibble of byte 1."""
-    return data[1] & 0x0F
-
-
 def next_counter(counter: int) -> int:
     """0, 1, ..., 14, 0, ..."""
     return (counter + 1) % COUNTER_MODULO
