@@ -49,7 +49,7 @@ def test_bad_and_out_of_order_samples_are_ignored():
     feed_rest(bank, 0.0, 0.5, tilt_deg=3.0)
     before = bank.estimates()
     bank.on_pendulum(0.1, 50.0)  # in the past
-    bank.on_pendulum(before_t := 0.4993, 50.0)  # duplicate of the last pendulum time
+    bank.on_pendulum(0.4993, 50.0)  # the last pendulum time again (a new one would move the estimates)
     bank.on_gyro(0.2, 100.0)
     bank.on_accel(0.3, 9.8, 0.0)
     for bad in (math.nan, math.inf, -math.inf):
@@ -61,7 +61,6 @@ def test_bad_and_out_of_order_samples_are_ignored():
         bank.on_accel(0.6, bad, 1.0)
         bank.on_accel(0.6, 1.0, bad)
     after = bank.estimates()
-    assert before_t < 0.5
     for name in ESTIMATORS:
         assert after.value(name) == pytest.approx(before.value(name), abs=1e-9), name
     feed_rest(bank, 0.6, 0.8, tilt_deg=3.0)  # still alive afterwards

@@ -174,7 +174,6 @@ def test_simulator_noise_free_default_rig_with_lever():
     p = res.rig.normalised()
     lever = res.rig.l12 / res.rig.gravity
     deadband = math.degrees(res.rig.friction_deadband)
-    sel = None
     for with_lever in (True, False):
         s = exact_settings(p["damping"], p["inertia"], lever=lever if with_lever else 0.0)
         t, r = run_bank(EstimatorBank(s), res, every=0.002)

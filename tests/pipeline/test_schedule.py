@@ -8,18 +8,18 @@ import pytest
 from tiltcan.pipeline.schedule import OutputSchedule
 
 
-def test_due_times_do_not_drift_over_ten_million_cycles():
-    s = OutputSchedule({"A": 0.01})
-    s.start(1_700_000_000.0)  # a wall-clock-sized t0, where rounding bites first
-    slot = s.slots[0]
-    slot.k = 10_000_000 - 1  # as if it had run for ~28 hours
-    (t, name), = s.take_due(slot.due)
-    assert t == 1_700_000_000.0 + (10_000_000 - 1) * 0.01
-    accumulated = 1_700_000_000.0
-    for _ in range(100_000):
-        accumulated += 0.01
-    exact = 1_700_000_000.0 + 100_000 * 0.01
-    assert abs(accumulated - exact) > 1e-6  # what repeated addition would have cost
+def test_due_times_do_not_drift():
+    """After 100,000 cycles at a wall-clock-sized t0 the due time is t0 + k * period to
+    the last bit; adding the period each cycle would be off by more than a microsecond."""
+    t0, period, n = 1_700_000_000.0, 0.01, 100_000
+    s = OutputSchedule({"A": period})
+    s.start(t0)
+    accumulated = t0
+    for _ in range(n):
+        (t, _name), = s.take_due(s.next_due())
+        accumulated += period
+    assert s.next_due() == t0 + n * period
+    assert abs(accumulated - (t0 + n * period)) > 1e-6  # what repeated addition would have cost
 
 
 def test_coinciding_cycles_are_due_together_and_in_order():
