@@ -1,0 +1,246 @@
+"""``run_batch``: the whole :class:`~tiltcan.estimation.bank.EstimatorBank` over whole arrays.
+
+:class:`BatchBank` holds one :class:`BatchInputs` and caches what does not depend
+on the parameters being fitted (acceptance, feed-order bookkeeping, and the
+differentiators per prefilter/window), so a calibration's cost evaluations only
+redo the closed forms (Algorithms 1-3) and the Kalman/model recursion.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from typing import Iterable
+
+import numpy as np
+from numpy.typing import NDArray
+
+from tiltcan.estimation.algorithms import DEG, RAD
+from tiltcan.estimation.batch.core import Z_ALG3, Z_FIXED, Z_MODEL, run_core, schedule
+from tiltcan.estimation.batch.frontend import local_quadratic, prefilter, segments, window_slope
+from tiltcan.estimation.batch.inputs import ACCEL, GYRO, PENDULUM, BatchInputs
+from tiltcan.estimation.batch.output_filter import filter_held
+from tiltcan.estimation.batch.result import ANGLES, BatchResult
+from tiltcan.estimation.settings import MEASUREMENTS, EstimationSettings
+
+Array = NDArray[np.float64]
+
+# with_params keyword -> (settings table, field)
+PARAMS: dict[str, tuple[str, str]] = {
+    "damping": ("pendulum", "damping"),
+    "inertia": ("pendulum", "inertia"),
+    "lever": ("pendulum", "lever"),
+    "k": ("alg3", "k"),
+    "l": ("alg3", "l"),
+    "m": ("alg3", "m"),
+    "n": ("alg3", "n"),
+    "window": ("differentiator", "window"),
+    "prefilter_hz": ("differentiator", "prefilter_hz"),
+    "prefilter_order": ("differentiator", "prefilter_order"),
+    "gyro_noise": ("kalman", "gyro_noise"),
+    "bias_walk": ("kalman", "bias_walk"),
+    "measurement_noise": ("kalman", "measurement_noise"),
+    "initial_bias": ("kalman", "initial_bias"),
+    "update_hz": ("kalman", "update_hz"),
+}
+
+
+def with_params(settings: EstimationSettings, **params: float) -> EstimationSettings:
+    """``settings`` with the named parameters replaced (keys of :data:`PARAMS`), unvalidated:
+    a Newton step may probe outside the TOML bounds."""
+    tables: dict[str, dict[str, float]] = {}
+    for key, value in params.items():
+        if key not in PARAMS:
+            raise KeyError(f"unknown batch parameter {key!r} (known: {', '.join(PARAMS)})")
+        table, name = PARAMS[key]
+        tables.setdefault(table, {})[name] = value
+    return dataclasses.replace(
+        settings, **{t: dataclasses.replace(getattr(settings, t), **kv) for t, kv in tables.items()}
+    )
+
+
+def _clipped_asin(x: Array) -> tuple[Array, NDArray[np.bool_]]:
+    """``algorithms.clipped_asin`` on arrays: rad, and True where |x| > 1 was clipped."""
+    clip = (x > 1.0) | (x < -1.0)
+    return np.arcsin(np.clip(x, -1.0, 1.0)), clip
+
+
+def _last_before(flags: NDArray[np.bool_]) -> NDArray[np.int64]:
+    """Per event: how many flagged events up to and including it, minus one (-1: none yet)."""
+    return np.cumsum(flags) - 1
+
+
+def _take(values: Array, idx: NDArray[np.int64]) -> Array:
+    out = np.full(idx.shape, np.nan)
+    ok = idx >= 0
+    out[ok] = values[idx[ok]]
+    return out
+
+
+@dataclass(frozen=True)
+class _Front:
+    """The differentiators' outputs on the used samples (depend on window, prefilter, gap)."""
+
+    phi_d: Array
+    phi_dd: Array
+    g_d: Array
+    gyro_gap: NDArray[np.bool_]
+
+
+class BatchBank:
+    """A batch twin of ``EstimatorBank`` over one set of inputs; :meth:`run` per settings."""
+
+    def __init__(self, inputs: BatchInputs) -> None:
+        self.inputs = inputs
+        pm, gm, am = inputs.masks()
+        kind, index = inputs.kind, inputs.index
+        used = np.zeros(kind.size, dtype=bool)
+        for code, mask in ((PENDULUM, pm), (GYRO, gm), (ACCEL, am)):
+            sel = kind == code
+            used[sel] = mask[index[sel]]
+        self.used = used
+        self.t = inputs.event_t()
+        self.p_t, self.p_phi = inputs.pendulum_t[pm], inputs.pendulum_deg[pm]
+        self.g_t, self.g_r = inputs.gyro_t[gm], inputs.gyro_dps[gm]
+        self.a_theta = np.arctan2(inputs.accel_x[am], inputs.accel_y[am]) * RAD  # eq. 1
+        self.is_p = used & (kind == PENDULUM)
+        self.is_g = used & (kind == GYRO)
+        self.is_a = used & (kind == ACCEL)
+        self.p_at = _last_before(self.is_p)  # per event: last used pendulum row
+        self.g_at = _last_before(self.is_g)
+        self.a_at = _last_before(self.is_a)
+        pe = np.flatnonzero(self.is_p)  # per used pendulum sample: its event, the gyro before it
+        self.p_event = pe
+        self.p_gyro = self.g_at[pe]
+        g_last_t = _take(self.g_t, self.p_gyro)
+        g_last_t[self.p_gyro < 0] = -np.inf
+        self._p_gyro_t = g_last_t
+        self._fronts: dict[tuple[object, ...], _Front] = {}
+
+    def front(self, settings: EstimationSettings) -> _Front:
+        d = settings.differentiator
+        key = (d.window, d.prefilter_hz, d.prefilter_order, settings.gap_s)
+        hit = self._fronts.get(key)
+        if hit is None:
+            restart, pos = segments(self.p_t, settings.gap_s)
+            y = prefilter(self.p_t, self.p_phi, restart, d.prefilter_hz, d.prefilter_order)
+            phi_d, phi_dd = local_quadratic(self.p_t, y, pos, d.window)
+            grestart, gpos = segments(self.g_t, settings.gap_s)
+            gy = prefilter(self.g_t, self.g_r, grestart, d.prefilter_hz, d.prefilter_order)
+            g_d = window_slope(self.g_t, gy, gpos, d.window)
+            hit = self._fronts[key] = _Front(phi_d, phi_dd, g_d, grestart)
+        return hit
+
+    def run(self, settings: EstimationSettings) -> BatchResult:
+        """Every estimate after every event, for ``settings`` (see :class:`BatchResult`)."""
+        s = settings
+        if s.kalman.measurement not in MEASUREMENTS:
+            raise ValueError(f"unknown Kalman measurement {s.kalman.measurement!r}")
+        f = self.front(s)
+        K, L, J = s.pendulum.damping, s.pendulum.inertia, s.pendulum.lever
+        a3 = s.alg3
+        phi, phi_d, phi_dd = self.p_phi, f.phi_d, f.phi_dd
+        pg = self.p_gyro
+        alive = (self.p_t - self._p_gyro_t) <= s.gap_s
+        g_d = _take(f.g_d, pg)
+        g = _take(self.g_r, pg)
+        full = ~np.isnan(phi_dd)
+        s1, c1 = _clipped_asin((K * phi_d + L * phi_dd) * DEG)  # eq. 20
+        alg1 = np.where(full, phi + s1 * RAD, np.nan)
+        c1 &= full
+        both = alive & full & ~np.isnan(g_d)
+        s2, c2 = _clipped_asin((K * phi_d + L * phi_dd - (L - J) * g_d) * DEG)  # eq. 21
+        alg2 = np.where(both, phi + s2 * RAD, np.nan)
+        s3, c3 = _clipped_asin((a3.k * phi_d + a3.l * phi_dd + a3.m * g_d) * DEG)  # eq. 30
+        alg3_pre = np.where(both, phi + s3 * RAD, np.nan)  # + N * rate once the bias is known
+        clipped = c1 | ((c2 | c3) & both)
+
+        # the Kalman measurements: valid ones after the first gyro sample in feed order
+        m = s.kalman.measurement
+        if m == "accel":
+            meas_event = np.flatnonzero(self.is_a)
+            meas_z = self.a_theta
+            valid = np.ones(meas_event.size, dtype=bool)
+            meas_t = self.t[meas_event]
+            mode = Z_FIXED
+            meas_phi = meas_z
+        else:
+            meas_event = self.p_event
+            meas_t = self.p_t
+            meas_phi = phi
+            mode = {"model": Z_MODEL, "alg3": Z_ALG3}.get(m, Z_FIXED)
+            meas_z = {"pendulum": phi, "alg1": alg1, "alg2": alg2, "alg3": alg3_pre, "model": phi}[m]
+            if m == "model":
+                valid = alive.copy()
+            elif m == "alg3":
+                valid = both.copy()
+            else:
+                valid = ~np.isnan(meas_z)
+        valid &= self.g_at[meas_event] >= 0
+        vm = np.flatnonzero(valid)
+        role_valid = schedule(meas_t[vm].tolist(), s.kalman.update_hz)
+        role = np.zeros(meas_event.size, dtype=np.int64)
+        role[vm] = role_valid
+        taken = role > 0
+        step_event = np.concatenate([np.flatnonzero(self.is_g), meas_event[taken]])
+        step_type = np.concatenate([np.ones(int(self.is_g.sum()), dtype=np.int64),
+                                    np.zeros(int(taken.sum()), dtype=np.int64)])
+        step_row = np.concatenate([np.arange(self.g_t.size), np.flatnonzero(taken)])
+        order = np.argsort(step_event, kind="stable")
+        steps = list(zip(step_type[order].tolist(), step_row[order].tolist()))
+        trace = run_core(
+            steps, self.g_t.tolist(), self.g_r.tolist(), f.gyro_gap.tolist(),
+            meas_t.tolist(), meas_z.tolist(), meas_phi.tolist(), mode, role.tolist(),
+            a3.n, s.pendulum, s.kalman,
+        )
+        # expand to every event: the loop step at or before it
+        step_of_event = np.full(self.t.size, -1, dtype=np.int64)
+        step_of_event[step_event[order]] = np.arange(order.size)
+        st = np.maximum.accumulate(step_of_event)  # steps are numbered in feed order
+        kal = _take(trace.angle, st)
+        bias = _take(trace.bias, st)
+        bias0 = np.where(np.isnan(bias), 0.0, bias)
+        # per used pendulum sample: the bias in force then, the model's psi
+        p_bias0 = bias0[self.p_event]
+        alg3 = alg3_pre + a3.n * (g - p_bias0)
+        psi = (K * _take(trace.x1, pg) + J * _take(trace.x2, pg)) * RAD
+        model = np.where(alive, phi + psi, np.nan)
+
+        pa = self.p_at
+        values = {
+            "accel": _take(self.a_theta, self.a_at),
+            "pendulum": _take(phi, pa),
+            "alg1": _take(alg1, pa),
+            "alg2": _take(alg2, pa),
+            "alg3": _take(alg3, pa),
+            "kalman": kal,
+            "model": _take(model, pa),
+        }
+        if s.output_filter.enabled:
+            values.update(self._filtered(s, values))
+        values["rate"] = _take(self.g_r, self.g_at) - bias0
+        values["gyro_bias"] = bias
+        clip_event = np.zeros(self.t.size, dtype=bool)
+        clip_event[self.p_event] = clipped
+        return BatchResult(self.t, values, clip_event, (a3.k, a3.l, a3.m, a3.n))
+
+    def _filtered(self, s: EstimationSettings, values: dict[str, Array]) -> dict[str, Array]:
+        held = np.column_stack([values[n] for n in ANGLES])  # after each event
+        ue = np.flatnonzero(self.used)
+        before = np.full((ue.size, held.shape[1]), np.nan)
+        before[1:] = held[ue[:-1]]  # held just before each used sample: after the previous used one
+        out = filter_held(s.output_filter, self.t[ue].tolist(), before)
+        idx = _last_before(self.used)
+        filtered = np.full(held.shape, np.nan)
+        ok = idx >= 0
+        filtered[ok] = out[idx[ok]]
+        return {n: filtered[:, i] for i, n in enumerate(ANGLES)}
+
+    def run_many(self, settings: Iterable[EstimationSettings]) -> list[BatchResult]:
+        """:meth:`run` for several parameter sets; the differentiators are shared where equal."""
+        return [self.run(s) for s in settings]
+
+
+def run_batch(settings: EstimationSettings, inputs: BatchInputs) -> BatchResult:
+    """One batch evaluation of the whole bank (see :class:`BatchBank` to evaluate it many times)."""
+    return BatchBank(inputs).run(settings)
