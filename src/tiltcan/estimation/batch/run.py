@@ -200,8 +200,9 @@ class BatchBank:
         kal = _take(trace.angle, st)
         bias = _take(trace.bias, st)
         bias0 = np.where(np.isnan(bias), 0.0, bias)
-        # per used pendulum sample: the bias in force then, the model's psi
-        p_bias0 = bias0[self.p_event]
+        # per used pendulum sample: the bias in force as it arrived (before its own Kalman update)
+        before = self.p_event - 1
+        p_bias0 = np.where(before >= 0, bias0[np.maximum(before, 0)], 0.0)
         alg3 = alg3_pre + a3.n * (g - p_bias0)
         psi = (K * _take(trace.x1, pg) + J * _take(trace.x2, pg)) * RAD
         model = np.where(alive, phi + psi, np.nan)
