@@ -16,7 +16,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from tiltcan.estimation.algorithms import DEG, RAD
-from tiltcan.estimation.batch.core import Z_ALG3, Z_FIXED, Z_MODEL, run_core, schedule
+from tiltcan.estimation.batch.core import Z_ALG3, Z_FIXED, Z_MODEL, Blocks, blocks, run_core, schedule
 from tiltcan.estimation.batch.frontend import local_quadratic, prefilter, segments, window_slope
 from tiltcan.estimation.batch.inputs import ACCEL, GYRO, PENDULUM, BatchInputs
 from tiltcan.estimation.batch.output_filter import filter_held
@@ -71,10 +71,8 @@ def _last_before(flags: NDArray[np.bool_]) -> NDArray[np.int64]:
 
 
 def _take(values: Array, idx: NDArray[np.int64]) -> Array:
-    out = np.full(idx.shape, np.nan)
-    ok = idx >= 0
-    out[ok] = values[idx[ok]]
-    return out
+    """``values[idx]``, nan where ``idx == -1``."""
+    return np.concatenate(([np.nan], values))[idx + 1]
 
 
 @dataclass(frozen=True)
@@ -85,6 +83,17 @@ class _Front:
     phi_dd: Array
     g_d: Array
     gyro_gap: NDArray[np.bool_]
+
+
+@dataclass(frozen=True)
+class _Plan:
+    meas: NDArray[np.int64]  # rows (into the measurement source's samples) the filter takes
+    meas_t: list[float]
+    meas_phi: list[float]
+    role: list[int]  # 1 initialise, 2 update
+    blocks: Blocks
+    step_value: NDArray[np.int64]  # loop step (feed order) -> row of [gyro values, measurement values]
+    step_at: NDArray[np.int64]  # per event: the last loop step at or before it (-1: none)
 
 
 class BatchBank:
@@ -116,6 +125,7 @@ class BatchBank:
         g_last_t[self.p_gyro < 0] = -np.inf
         self._p_gyro_t = g_last_t
         self._fronts: dict[tuple[object, ...], _Front] = {}
+        self._plans: dict[tuple[object, ...], _Plan] = {}
 
     def front(self, settings: EstimationSettings) -> _Front:
         d = settings.differentiator
@@ -130,6 +140,44 @@ class BatchBank:
             g_d = window_slope(self.g_t, gy, gpos, d.window)
             hit = self._fronts[key] = _Front(phi_d, phi_dd, g_d, grestart)
         return hit
+
+    def _plan(self, s: EstimationSettings, f: _Front, alive: NDArray[np.bool_], full: NDArray[np.bool_],
+              both: NDArray[np.bool_]) -> _Plan:
+        """The measurements the Kalman filter takes and the gyro blocks between them: which
+        measurements are valid (finite) depends on the data and the differentiators only."""
+        d = s.differentiator
+        m = s.kalman.measurement
+        key = (d.window, d.prefilter_hz, d.prefilter_order, s.gap_s, m, s.kalman.update_hz)
+        hit = self._plans.get(key)
+        if hit is not None:
+            return hit
+        if m == "accel":
+            meas_event = np.flatnonzero(self.is_a)
+            meas_t = self.t[meas_event]
+            valid = np.ones(meas_event.size, dtype=bool)
+        else:
+            meas_event = self.p_event
+            meas_t = self.p_t
+            valid = {"pendulum": np.ones(meas_event.size, dtype=bool), "alg1": full, "alg2": both,
+                     "alg3": both, "model": alive}[m].copy()
+        valid &= self.g_at[meas_event] >= 0  # the filter needs a gyro sample first
+        vm = np.flatnonzero(valid)
+        role = np.asarray(schedule(meas_t[vm].tolist(), s.kalman.update_hz), dtype=np.int64)
+        taken = vm[role > 0]
+        events = meas_event[taken]
+        meas_gyro = self.g_at[events]
+        blk = blocks(self.g_t, self.g_r, f.gyro_gap, meas_gyro)
+        # loop steps in feed order: gyro rows (values 0..n-1), then the taken measurements (n..)
+        step_event = np.concatenate([np.flatnonzero(self.is_g), events])
+        step_value = np.arange(step_event.size)
+        order = np.argsort(step_event, kind="stable")
+        step_of_event = np.full(self.t.size, -1, dtype=np.int64)
+        step_of_event[step_event[order]] = np.arange(order.size)
+        phi_taken = self.p_phi[taken] if m != "accel" else meas_t[taken]
+        plan = _Plan(taken, meas_t[taken].tolist(), phi_taken.tolist(), role[role > 0].tolist(), blk,
+                     step_value[order], np.maximum.accumulate(step_of_event) if step_of_event.size else step_of_event)
+        self._plans[key] = plan
+        return plan
 
     def run(self, settings: EstimationSettings) -> BatchResult:
         """Every estimate after every event, for ``settings`` (see :class:`BatchResult`)."""
@@ -155,50 +203,18 @@ class BatchBank:
         alg3_pre = np.where(both, phi + s3 * RAD, np.nan)  # + N * rate once the bias is known
         clipped = c1 | ((c2 | c3) & both)
 
-        # the Kalman measurements: valid ones after the first gyro sample in feed order
         m = s.kalman.measurement
-        if m == "accel":
-            meas_event = np.flatnonzero(self.is_a)
-            meas_z = self.a_theta
-            valid = np.ones(meas_event.size, dtype=bool)
-            meas_t = self.t[meas_event]
-            mode = Z_FIXED
-            meas_phi = meas_z
-        else:
-            meas_event = self.p_event
-            meas_t = self.p_t
-            meas_phi = phi
-            mode = {"model": Z_MODEL, "alg3": Z_ALG3}.get(m, Z_FIXED)
-            meas_z = {"pendulum": phi, "alg1": alg1, "alg2": alg2, "alg3": alg3_pre, "model": phi}[m]
-            if m == "model":
-                valid = alive.copy()
-            elif m == "alg3":
-                valid = both.copy()
-            else:
-                valid = ~np.isnan(meas_z)
-        valid &= self.g_at[meas_event] >= 0
-        vm = np.flatnonzero(valid)
-        role_valid = schedule(meas_t[vm].tolist(), s.kalman.update_hz)
-        role = np.zeros(meas_event.size, dtype=np.int64)
-        role[vm] = role_valid
-        taken = role > 0
-        step_event = np.concatenate([np.flatnonzero(self.is_g), meas_event[taken]])
-        step_type = np.concatenate([np.ones(int(self.is_g.sum()), dtype=np.int64),
-                                    np.zeros(int(taken.sum()), dtype=np.int64)])
-        step_row = np.concatenate([np.arange(self.g_t.size), np.flatnonzero(taken)])
-        order = np.argsort(step_event, kind="stable")
-        steps = list(zip(step_type[order].tolist(), step_row[order].tolist()))
+        plan = self._plan(s, f, alive, full, both)
+        meas_z = {"accel": self.a_theta, "pendulum": phi, "alg1": alg1, "alg2": alg2, "alg3": alg3_pre,
+                  "model": phi}[m][plan.meas]
         trace = run_core(
-            steps, self.g_t.tolist(), self.g_r.tolist(), f.gyro_gap.tolist(),
-            meas_t.tolist(), meas_z.tolist(), meas_phi.tolist(), mode, role.tolist(),
-            a3.n, s.pendulum, s.kalman,
+            plan.blocks, self.g_t, self.g_r, plan.meas_t, meas_z.tolist(), plan.meas_phi,
+            {"model": Z_MODEL, "alg3": Z_ALG3}.get(m, Z_FIXED), plan.role, a3.n, s.pendulum, s.kalman,
         )
-        # expand to every event: the loop step at or before it
-        step_of_event = np.full(self.t.size, -1, dtype=np.int64)
-        step_of_event[step_event[order]] = np.arange(order.size)
-        st = np.maximum.accumulate(step_of_event)  # steps are numbered in feed order
-        kal = _take(trace.angle, st)
-        bias = _take(trace.bias, st)
+        # expand to every event: the loop step (gyro sample or taken measurement) at or before it
+        st = plan.step_at
+        kal = _take(np.concatenate([trace.angle_g, trace.angle_m])[plan.step_value], st)
+        bias = _take(np.concatenate([trace.bias_g, trace.bias_m])[plan.step_value], st)
         bias0 = np.where(np.isnan(bias), 0.0, bias)
         # per used pendulum sample: the bias in force as it arrived (before its own Kalman update)
         before = self.p_event - 1
