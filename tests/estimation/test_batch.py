@@ -248,3 +248,40 @@ def test_with_params_rejects_unknown_names():
     s = with_params(BASE, damping=0.5, k=0.1, measurement_noise=0.3)
     assert (s.pendulum.damping, s.alg3.k, s.kalman.measurement_noise) == (0.5, 0.1, 0.3)
     assert s.pendulum.inertia == BASE.pendulum.inertia
+
+
+def test_run_many_matches_the_stream_for_each_set():
+    """Several model/Kalman parameter sets in one call (a Newton iteration's probes)."""
+    inputs = sim_inputs("sigmoid-idle", 3.0, 17)
+    sets = [with_params(BASE, damping=0.02 + 0.01 * i, inertia=0.006 - 0.001 * i, lever=0.001 * i,
+                        gyro_noise=0.05 + 0.02 * i) for i in range(4)]
+    sets.append(kalman(measurement="alg2"))  # a different plan: its own group
+    results = BatchBank(inputs).run_many(sets)
+    for s, res in zip(sets, results):
+        ref, _, _ = stream(s, inputs)
+        assert_same(ref, res)
+
+
+def test_names_limit_the_work_not_the_numbers():
+    inputs = sim_inputs("sigmoid-idle", 3.0, 18)
+    settings = with_params(BASE, n=0.01)
+    full = run_batch(settings, inputs)
+    for names in (("alg3",), ("kalman", "pendulum"), ("alg1",)):
+        part = BatchBank(inputs).run(settings, names=names)
+        assert part.names == tuple(n for n in VALUES if n in names)
+        for n in names:
+            assert np.array_equal(part[n], full[n], equal_nan=True)
+    with pytest.raises(KeyError, match="kalmn"):
+        run_batch(settings, inputs, names=("kalmn",))
+
+
+def test_cached_kalman_runs_are_reused_only_when_they_apply():
+    """Algorithm 3's K changes nothing in the filter unless the filter measures Algorithm 3."""
+    inputs = sim_inputs("sigmoid-idle", 3.0, 19)
+    bank = BatchBank(inputs)
+    for measurement in ("model", "alg3"):
+        base = kalman(measurement=measurement)
+        bank.run(with_params(base, n=0.02))
+        changed = with_params(base, k=0.05, n=0.02)
+        ref, _, _ = stream(changed, inputs)
+        assert_same(ref, bank.run(changed))

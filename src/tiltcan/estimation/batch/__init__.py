@@ -14,7 +14,8 @@ See docs/estimators.md, "Batch twins".
 
 from tiltcan.estimation.batch.inputs import ACCEL, GYRO, OTHER, PENDULUM, BatchInputs
 from tiltcan.estimation.batch.result import ANGLES, VALUES, BatchResult
-from tiltcan.estimation.batch.run import PARAMS, BatchBank, run_batch, with_params
+from tiltcan.estimation.batch.params import PARAMS, with_params
+from tiltcan.estimation.batch.run import BatchBank, run_batch
 
 __all__ = ["ACCEL", "ANGLES", "GYRO", "OTHER", "PARAMS", "PENDULUM", "VALUES", "BatchBank", "BatchInputs",
            "BatchResult", "run_batch", "with_params"]

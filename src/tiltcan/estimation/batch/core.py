@@ -129,35 +129,37 @@ def blocks(gyro_t: Array, gyro_r: Array, gyro_restart: NDArray[np.bool_], meas_g
                   acc.tolist(), dacc.tolist(), cum, cum_dt, meas_from.tolist())
 
 
-def _propagate(b: Blocks, x1: Array, x2: Array, us: Array, u: Array, k: float, l: float,
+def _propagate(b: Blocks, x1: Array, x2: Array, us: Array, u: Array, k: Array, l: Array,
                keep: bool = False) -> tuple[Array, Array, Array, Array | None, Array | None]:
-    """``PendulumModel.step`` across all blocks, position by position. ``u[pos, ..., block]``
-    is the input; x1, x2, us are ``[..., block]`` start states. Returns the end states
-    and, if ``keep``, the states after each position (``[pos, ..., block]``).
+    """``PendulumModel.step`` across all blocks, position by position.
 
-    Padding positions have h = 0 and repeat the last input: a step of zero length,
-    which leaves the state as it is (to the last bit of ``l x2 / l``)."""
-    h = b.h  # (pos, block)
+    ``u[pos, ...]`` is the input and x1, x2, us the start states, all shaped
+    ``(..., blocks)``; ``k``, ``l`` (damping, inertia) broadcast against them (a leading
+    parameter axis). Returns the end states and, if ``keep``, the states after each
+    position (``[pos, ..., blocks]``). Padding positions have h = 0 and repeat the last
+    input: a step of zero length, which leaves the state as it is (to the last bit of
+    ``l x2 / l``)."""
+    h = b.h.reshape(b.h.shape[:1] + (1,) * (x1.ndim - 1) + b.h.shape[1:])  # (pos, 1.., blocks)
     half = 0.5 * h
     hh = 0.25 * h * h + 0.5 * h * k  # as PendulumModel.step writes it
     d = l + hh
     stepping = d > 0.0
-    if not stepping.all():
+    all_step = bool(stepping.all())
+    if not all_step:
         d = np.where(stepping, d, 1.0)
     X1 = np.empty(u.shape) if keep else None
     X2 = np.empty(u.shape) if keep else None
-    width = u.shape[0]
-    for p in range(width):
+    r = b.restart0
+    for p in range(u.shape[0]):
         un = u[p]
         x2n = (l * x2 - h[p] * x1 - hh[p] * x2 + half[p] * (us + un)) / d[p]
         x1n = x1 + half[p] * (x2 + x2n)
-        if p == 0:  # a restart can only open a block
-            r = b.restart0
+        if not all_step:
+            x1n = np.where(stepping[p], x1n, x1)
+            x2n = np.where(stepping[p], x2n, x2)
+        if p == 0:  # a restart can only open a block: x1 = u, x2 = 0
             x1n = np.where(r, un, x1n)
             x2n = np.where(r, 0.0, x2n)
-        if not stepping[p].all():
-            x1n = np.where(stepping[p] | (b.restart0 if p == 0 else False), x1n, x1)
-            x2n = np.where(stepping[p] | (b.restart0 if p == 0 else False), x2n, x2)
         x1, x2, us = x1n, x2n, un
         if keep:
             X1[p] = x1
@@ -175,58 +177,90 @@ class CoreTrace:
     x2: Array
 
 
+@dataclass(frozen=True)
+class CoreSet:
+    """One parameter set for :func:`run_core`: the model's, the filter's, and the measurement
+    values (``z``: the fixed ones, or Algorithm 3 without ``N rate`` for Z_ALG3)."""
+
+    pendulum: PendulumSettings
+    kalman: KalmanSettings
+    alg3_n: float
+    z: list[float]
+
+
 def run_core(
     b: Blocks,
     gyro_t: Array,
     gyro_r: Array,
     meas_t: list[float],
-    meas_z: list[float],
     meas_phi: list[float],
     meas_mode: int,
     meas_role: list[int],
-    alg3_n: float,
-    pendulum: PendulumSettings,
-    kalman: KalmanSettings,
-) -> CoreTrace:
-    """Run the coupled recursion over the blocks; the measurements are the taken ones, in order."""
-    kk, ll, jj = pendulum.damping, pendulum.inertia, pendulum.lever
+    sets: list[CoreSet],
+) -> list[CoreTrace]:
+    """Run the coupled recursion for every parameter set (the numpy passes take them all
+    at once on a leading axis); the measurements are the taken ones, in feed order."""
     nb = b.start.size
     n = gyro_t.size
+    P = len(sets)
+    k = np.array([c.pendulum.damping for c in sets])
+    l = np.array([c.pendulum.inertia for c in sets])
+    traces = [CoreTrace(np.full(n, np.nan), np.full(n, np.nan), np.full(len(meas_t), np.nan),
+                        np.full(len(meas_t), np.nan), np.full(n, np.nan), np.full(n, np.nan)) for _ in sets]
+    if nb == 0:  # no gyro: no Kalman filter, no model
+        return traces
     # 1. the blocks' affine maps: runs e1, e2, e3 (Phi's columns), rate (rho), unit bias (Gamma)
-    u_rate = gyro_r[b.rows] * DEG
-    u = np.zeros((b.rows.shape[0], 5, nb))
-    if nb:
-        u[:, 3] = u_rate
-        u[:, 4] = DEG
-    eye = np.zeros((5, nb))
-    x1s, x2s, uss = eye.copy(), eye.copy(), eye.copy()
-    x1s[0], x2s[1], uss[2] = 1.0, 1.0, 1.0
-    e1, e2, e3, _, _ = _propagate(b, x1s, x2s, uss, u, kk, ll)
-    m11, m21, m31 = e1[0].tolist(), e2[0].tolist(), e3[0].tolist()  # first index: run
-    m12, m22, m32 = e1[1].tolist(), e2[1].tolist(), e3[1].tolist()
-    m13, m23, m33 = e1[2].tolist(), e2[2].tolist(), e3[2].tolist()
-    r1, r2, r3 = e1[3].tolist(), e2[3].tolist(), e3[3].tolist()
-    g1, g2, g3 = e1[4].tolist(), e2[4].tolist(), e3[4].tolist()
-    # 2. the float loop over blocks and measurements
+    width = b.rows.shape[0]
+    u = np.zeros((width, P, 5, nb))
+    u[:, :, 3] = (gyro_r[b.rows] * DEG)[:, None, :]
+    u[:, :, 4] = DEG
+    x1s, x2s, uss = (np.zeros((P, 5, nb)) for _ in range(3))
+    x1s[:, 0], x2s[:, 1], uss[:, 2] = 1.0, 1.0, 1.0
+    kb, lb = k[:, None, None], l[:, None, None]
+    e1, e2, _, _, _ = _propagate(b, x1s, x2s, uss, u, kb, lb)
+    starts = np.empty((4, P, nb))
+    for i, (tr, c) in enumerate(zip(traces, sets)):
+        maps = (e1[i], e2[i], u[-1, i])  # x1, x2, u_prev at the end, per run; u_prev is the last input
+        starts[:, i] = _loop(b, gyro_t, gyro_r, meas_t, meas_phi, meas_mode, meas_role, c, maps, tr)
+    return _fill(b, gyro_r, starts, k, l, traces)
+
+
+def _loop(b: Blocks, gyro_t: Array, gyro_r: Array, meas_t: list[float], meas_phi: list[float], meas_mode: int,
+          meas_role: list[int], c: CoreSet, maps: tuple[Array, Array, Array], tr: CoreTrace) -> Array:
+    """2. The float loop over blocks and taken measurements for one parameter set. Fills
+    ``tr``'s measurement values and Kalman state per block; returns (x1, x2, u_prev, bias)
+    at each block's start."""
+    kalman = c.kalman
+    kk, jj = c.pendulum.damping, c.pendulum.lever
+    nb = b.start.size
     engine: FloatEngine | FilterpyEngine = FilterpyEngine() if kalman.engine == "filterpy" else FloatEngine()
     qg, qb = kalman.gyro_noise**2, kalman.bias_walk**2
     rr = kalman.measurement_noise**2
     p11_0 = kalman.initial_bias**2
+    ang_m, bia_m = tr.angle_m, tr.bias_m
     nm = len(meas_t)
-    ang_m, bia_m = [math.nan] * nm, [math.nan] * nm
+    a_m, b_m = [math.nan] * nm, [math.nan] * nm
     th0, bi0, ac0, ad0 = [math.nan] * nb, [math.nan] * nb, [0.0] * nb, [0.0] * nb
     z1s, z2s, z3s, beta = [0.0] * nb, [0.0] * nb, [0.0] * nb, [0.0] * nb
+    x1e, x2e, ue = maps
+    m11, m12, m13, r1, g1 = (x1e[j].tolist() for j in range(5))  # run j: column j of Phi, rho, Gamma
+    m21, m22, m23, r2, g2 = (x2e[j].tolist() for j in range(5))
+    m31, m32, m33, r3, g3 = (ue[j].tolist() for j in range(5))
     t_end, r_end = gyro_t[b.end].tolist(), gyro_r[b.end].tolist()
+    meas_z = c.z
+    n3 = c.alg3_n
     init = False
     acc = acc_dt = 0.0
     z1 = z2 = z3 = 0.0
     mf = b.meas_from
+    gap, bacc, bdt = b.gap, b.acc, b.acc_dt
+    gv = gt = math.nan
     for i in range(nb):
-        if b.gap[i] and init and acc_dt > 0.0:  # TiltKalman.on_gyro: a restart flushes and inflates
-            dt = acc_dt
-            engine.predict(dt, acc / dt, qg * dt + qb * dt**3 / 3.0, -qb * dt * dt / 2.0, qb * dt)
-            acc = acc_dt = 0.0
-        if b.gap[i] and init:
+        if gap[i] and init:  # TiltKalman.on_gyro: a restart flushes and inflates
+            if acc_dt > 0.0:
+                dt = acc_dt
+                engine.predict(dt, acc / dt, qg * dt + qb * dt**3 / 3.0, -qb * dt * dt / 2.0, qb * dt)  # eq. 9, 4
+                acc = acc_dt = 0.0
             engine.inflate(rr * 100.0)
         bias = engine.b if init else 0.0
         if init:
@@ -236,14 +270,14 @@ def run_core(
         z1, z2, z3 = (m11[i] * z1 + m12[i] * z2 + m13[i] * z3 + r1[i] - bias * g1[i],
                       m21[i] * z1 + m22[i] * z2 + m23[i] * z3 + r2[i] - bias * g2[i],
                       m31[i] * z1 + m32[i] * z2 + m33[i] * z3 + r3[i] - bias * g3[i])
-        acc += b.acc[i]
-        acc_dt += b.acc_dt[i]
+        acc += bacc[i]
+        acc_dt += bdt[i]
         gt, gv = t_end[i], r_end[i]
         for m in range(mf[i], mf[i + 1]):
             if meas_mode == Z_MODEL:
                 z = meas_phi[m] + (kk * z1 + jj * z2) * RAD
             elif meas_mode == Z_ALG3:
-                z = meas_z[m] + alg3_n * (gv - (engine.b if init else 0.0))
+                z = meas_z[m] + n3 * (gv - (engine.b if init else 0.0))
             else:
                 z = meas_z[m]
             if meas_role[m] == 1:
@@ -253,23 +287,28 @@ def run_core(
                 if acc_dt > 0.0:
                     dt = acc_dt
                     engine.predict(dt, acc / dt, qg * dt + qb * dt**3 / 3.0, -qb * dt * dt / 2.0, qb * dt)
-                engine.update(z + (gv - engine.b) * (gt - meas_t[m]), rr)  # measurement moved to the state's time
+                engine.update(z + (gv - engine.b) * (gt - meas_t[m]), rr)  # eq. 6-8; z moved to the state's time
             acc = acc_dt = 0.0
-            ang_m[m], bia_m[m] = engine.theta, engine.b
-    # 3. the model at every gyro sample, from each block's start state and bias
-    x1 = np.full(n, np.nan)
-    x2 = np.full(n, np.nan)
-    angle_g = np.full(n, np.nan)
-    bias_g = np.full(n, np.nan)
+            a_m[m], b_m[m] = engine.theta, engine.b
+    ang_m[:] = a_m
+    bia_m[:] = b_m
     if nb:
-        ub = (gyro_r[b.rows] - np.asarray(beta)[None, :]) * DEG
-        _, _, _, X1, X2 = _propagate(b, np.asarray(z1s), np.asarray(z2s), np.asarray(z3s), ub, kk, ll, keep=True)
-        x1[b.rows[b.valid]] = X1[b.valid]
-        x2[b.rows[b.valid]] = X2[b.valid]
         length = b.end - b.start + 1
         th, bi = np.repeat(th0, length), np.repeat(bi0, length)
         acc_g = np.repeat(ac0, length) + b.cum
         dt_g = np.repeat(ad0, length) + b.cum_dt
-        angle_g = th + acc_g - bi * dt_g  # TiltKalman.angle
-        bias_g = bi
-    return CoreTrace(angle_g, bias_g, np.asarray(ang_m), np.asarray(bia_m), x1, x2)
+        tr.angle_g[:] = th + acc_g - bi * dt_g  # TiltKalman.angle
+        tr.bias_g[:] = bi
+    return np.array([z1s, z2s, z3s, beta])
+
+
+def _fill(b: Blocks, gyro_r: Array, starts: Array, k: Array, l: Array, traces: list[CoreTrace]) -> list[CoreTrace]:
+    """3. The model at every gyro sample of every set, from the blocks' start states."""
+    z1s, z2s, z3s, beta = starts
+    ub = (gyro_r[b.rows][:, None, :] - beta[None]) * DEG  # (pos, set, block)
+    _, _, _, X1, X2 = _propagate(b, z1s, z2s, z3s, ub, k[:, None], l[:, None], keep=True)
+    rows = b.rows[b.valid]
+    for i, tr in enumerate(traces):
+        tr.x1[rows] = X1[:, i][b.valid]
+        tr.x2[rows] = X2[:, i][b.valid]
+    return traces

@@ -1,62 +1,36 @@
 """``run_batch``: the whole :class:`~tiltcan.estimation.bank.EstimatorBank` over whole arrays.
 
 :class:`BatchBank` holds one :class:`BatchInputs` and caches what does not depend
-on the parameters being fitted (acceptance, feed-order bookkeeping, and the
-differentiators per prefilter/window), so a calibration's cost evaluations only
-redo the closed forms (Algorithms 1-3) and the Kalman/model recursion.
+on the parameters being fitted: acceptance and feed-order bookkeeping, the
+differentiators per (window, prefilter, gap), the Kalman measurement plan, and the
+last Kalman/model runs. A cost evaluation then redoes only what its parameters
+touch: Algorithms 1-3 alone are closed forms on cached derivatives; the model's
+K, L, J and the Kalman noises rerun the coupled recursion (``core.py``), for many
+parameter sets at once with :meth:`BatchBank.run_many`.
 """
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass
-from typing import Iterable
+from typing import Iterable, Sequence
 
 import numpy as np
 from numpy.typing import NDArray
 
 from tiltcan.estimation.algorithms import DEG, RAD
-from tiltcan.estimation.batch.core import Z_ALG3, Z_FIXED, Z_MODEL, Blocks, blocks, run_core, schedule
+from tiltcan.estimation.batch.core import (
+    Z_ALG3, Z_FIXED, Z_MODEL, Blocks, CoreSet, CoreTrace, blocks, run_core, schedule,
+)
 from tiltcan.estimation.batch.frontend import local_quadratic, prefilter, segments, window_slope
 from tiltcan.estimation.batch.inputs import ACCEL, GYRO, PENDULUM, BatchInputs
 from tiltcan.estimation.batch.output_filter import filter_held
-from tiltcan.estimation.batch.result import ANGLES, BatchResult
+from tiltcan.estimation.batch.result import ANGLES, VALUES, BatchResult, take
 from tiltcan.estimation.settings import MEASUREMENTS, EstimationSettings
 
 Array = NDArray[np.float64]
-
-# with_params keyword -> (settings table, field)
-PARAMS: dict[str, tuple[str, str]] = {
-    "damping": ("pendulum", "damping"),
-    "inertia": ("pendulum", "inertia"),
-    "lever": ("pendulum", "lever"),
-    "k": ("alg3", "k"),
-    "l": ("alg3", "l"),
-    "m": ("alg3", "m"),
-    "n": ("alg3", "n"),
-    "window": ("differentiator", "window"),
-    "prefilter_hz": ("differentiator", "prefilter_hz"),
-    "prefilter_order": ("differentiator", "prefilter_order"),
-    "gyro_noise": ("kalman", "gyro_noise"),
-    "bias_walk": ("kalman", "bias_walk"),
-    "measurement_noise": ("kalman", "measurement_noise"),
-    "initial_bias": ("kalman", "initial_bias"),
-    "update_hz": ("kalman", "update_hz"),
-}
-
-
-def with_params(settings: EstimationSettings, **params: float) -> EstimationSettings:
-    """``settings`` with the named parameters replaced (keys of :data:`PARAMS`), unvalidated:
-    a Newton step may probe outside the TOML bounds."""
-    tables: dict[str, dict[str, float]] = {}
-    for key, value in params.items():
-        if key not in PARAMS:
-            raise KeyError(f"unknown batch parameter {key!r} (known: {', '.join(PARAMS)})")
-        table, name = PARAMS[key]
-        tables.setdefault(table, {})[name] = value
-    return dataclasses.replace(
-        settings, **{t: dataclasses.replace(getattr(settings, t), **kv) for t, kv in tables.items()}
-    )
+Index = NDArray[np.int64]
+_CORE_NAMES = frozenset({"kalman", "model", "rate", "gyro_bias"})
+_CORE_CACHE = 8  # Kalman/model runs kept per bank
 
 
 def _clipped_asin(x: Array) -> tuple[Array, NDArray[np.bool_]]:
@@ -65,35 +39,31 @@ def _clipped_asin(x: Array) -> tuple[Array, NDArray[np.bool_]]:
     return np.arcsin(np.clip(x, -1.0, 1.0)), clip
 
 
-def _last_before(flags: NDArray[np.bool_]) -> NDArray[np.int64]:
-    """Per event: how many flagged events up to and including it, minus one (-1: none yet)."""
-    return np.cumsum(flags) - 1
-
-
-def _take(values: Array, idx: NDArray[np.int64]) -> Array:
-    """``values[idx]``, nan where ``idx == -1``."""
-    return np.concatenate(([np.nan], values))[idx + 1]
-
-
 @dataclass(frozen=True)
 class _Front:
-    """The differentiators' outputs on the used samples (depend on window, prefilter, gap)."""
+    """What depends on the differentiators and the gap only, per used pendulum sample
+    (``phi_d`` .. ``g``) or per used gyro sample (``g_d_rows``, ``gyro_gap``)."""
 
+    key: tuple[object, ...]
     phi_d: Array
     phi_dd: Array
-    g_d: Array
+    g_d: Array  # eq. 22 of the last gyro sample, at each pendulum sample
+    g: Array  # the last gyro rate, at each pendulum sample
+    alive: NDArray[np.bool_]  # the gyro is within gap_s (else alg2, alg3, model are nan)
+    full: NDArray[np.bool_]  # the quadratic's window is full (else alg1 is nan)
+    both: NDArray[np.bool_]  # alive, full and G_d known: alg2, alg3 computable
     gyro_gap: NDArray[np.bool_]
 
 
 @dataclass(frozen=True)
 class _Plan:
-    meas: NDArray[np.int64]  # rows (into the measurement source's samples) the filter takes
+    meas: Index  # rows (into the measurement source's samples) the filter takes
     meas_t: list[float]
     meas_phi: list[float]
     role: list[int]  # 1 initialise, 2 update
     blocks: Blocks
-    step_value: NDArray[np.int64]  # loop step (feed order) -> row of [gyro values, measurement values]
-    step_at: NDArray[np.int64]  # per event: the last loop step at or before it (-1: none)
+    step_value: Index  # loop step (feed order) -> row of [gyro values, measurement values]
+    step_at: Index  # per event: the last loop step at or before it (-1: none)
 
 
 class BatchBank:
@@ -115,17 +85,19 @@ class BatchBank:
         self.is_p = used & (kind == PENDULUM)
         self.is_g = used & (kind == GYRO)
         self.is_a = used & (kind == ACCEL)
-        self.p_at = _last_before(self.is_p)  # per event: last used pendulum row
-        self.g_at = _last_before(self.is_g)
-        self.a_at = _last_before(self.is_a)
-        pe = np.flatnonzero(self.is_p)  # per used pendulum sample: its event, the gyro before it
-        self.p_event = pe
-        self.p_gyro = self.g_at[pe]
-        g_last_t = _take(self.g_t, self.p_gyro)
-        g_last_t[self.p_gyro < 0] = -np.inf
-        self._p_gyro_t = g_last_t
+        self.p_at = np.cumsum(self.is_p) - 1  # per event: the last used pendulum row (-1: none)
+        self.g_at = np.cumsum(self.is_g) - 1
+        self.a_at = np.cumsum(self.is_a) - 1
+        self.p_event = np.flatnonzero(self.is_p)  # per used pendulum sample: its event
+        self.p_gyro = self.g_at[self.p_event]  # and the last used gyro row before it
+        self._p_gyro_t = np.where(self.p_gyro >= 0, take(self.g_t, self.p_gyro), -np.inf)
+        before = self.p_event - 1
+        self._p_before = np.where(before >= 0, before, 0)  # the event before each pendulum sample
         self._fronts: dict[tuple[object, ...], _Front] = {}
         self._plans: dict[tuple[object, ...], _Plan] = {}
+        self._cores: dict[tuple[object, ...], CoreTrace] = {}
+
+    # -- what the parameters under fit do not touch ----------------------------------
 
     def front(self, settings: EstimationSettings) -> _Front:
         d = settings.differentiator
@@ -137,17 +109,18 @@ class BatchBank:
             phi_d, phi_dd = local_quadratic(self.p_t, y, pos, d.window)
             grestart, gpos = segments(self.g_t, settings.gap_s)
             gy = prefilter(self.g_t, self.g_r, grestart, d.prefilter_hz, d.prefilter_order)
-            g_d = window_slope(self.g_t, gy, gpos, d.window)
-            hit = self._fronts[key] = _Front(phi_d, phi_dd, g_d, grestart)
+            g_d = take(window_slope(self.g_t, gy, gpos, d.window), self.p_gyro)
+            alive = (self.p_t - self._p_gyro_t) <= settings.gap_s
+            full = ~np.isnan(phi_dd)
+            hit = self._fronts[key] = _Front(key, phi_d, phi_dd, g_d, take(self.g_r, self.p_gyro), alive, full,
+                                             alive & full & ~np.isnan(g_d), grestart)
         return hit
 
-    def _plan(self, s: EstimationSettings, f: _Front, alive: NDArray[np.bool_], full: NDArray[np.bool_],
-              both: NDArray[np.bool_]) -> _Plan:
+    def _plan(self, s: EstimationSettings, f: _Front) -> _Plan:
         """The measurements the Kalman filter takes and the gyro blocks between them: which
         measurements are valid (finite) depends on the data and the differentiators only."""
-        d = s.differentiator
         m = s.kalman.measurement
-        key = (d.window, d.prefilter_hz, d.prefilter_order, s.gap_s, m, s.kalman.update_hz)
+        key = (f.key, m, s.kalman.update_hz)
         hit = self._plans.get(key)
         if hit is not None:
             return hit
@@ -158,106 +131,162 @@ class BatchBank:
         else:
             meas_event = self.p_event
             meas_t = self.p_t
-            valid = {"pendulum": np.ones(meas_event.size, dtype=bool), "alg1": full, "alg2": both,
-                     "alg3": both, "model": alive}[m].copy()
+            valid = {"pendulum": np.ones(meas_event.size, dtype=bool), "alg1": f.full, "alg2": f.both,
+                     "alg3": f.both, "model": f.alive}[m].copy()
         valid &= self.g_at[meas_event] >= 0  # the filter needs a gyro sample first
         vm = np.flatnonzero(valid)
         role = np.asarray(schedule(meas_t[vm].tolist(), s.kalman.update_hz), dtype=np.int64)
         taken = vm[role > 0]
         events = meas_event[taken]
-        meas_gyro = self.g_at[events]
-        blk = blocks(self.g_t, self.g_r, f.gyro_gap, meas_gyro)
+        blk = blocks(self.g_t, self.g_r, f.gyro_gap, self.g_at[events])
         # loop steps in feed order: gyro rows (values 0..n-1), then the taken measurements (n..)
         step_event = np.concatenate([np.flatnonzero(self.is_g), events])
-        step_value = np.arange(step_event.size)
         order = np.argsort(step_event, kind="stable")
         step_of_event = np.full(self.t.size, -1, dtype=np.int64)
         step_of_event[step_event[order]] = np.arange(order.size)
         phi_taken = self.p_phi[taken] if m != "accel" else meas_t[taken]
-        plan = _Plan(taken, meas_t[taken].tolist(), phi_taken.tolist(), role[role > 0].tolist(), blk,
-                     step_value[order], np.maximum.accumulate(step_of_event) if step_of_event.size else step_of_event)
+        plan = _Plan(taken, meas_t[taken].tolist(), phi_taken.tolist(), role[role > 0].tolist(), blk, order,
+                     np.maximum.accumulate(step_of_event) if step_of_event.size else step_of_event)
         self._plans[key] = plan
         return plan
 
-    def run(self, settings: EstimationSettings) -> BatchResult:
-        """Every estimate after every event, for ``settings`` (see :class:`BatchResult`)."""
-        s = settings
-        if s.kalman.measurement not in MEASUREMENTS:
-            raise ValueError(f"unknown Kalman measurement {s.kalman.measurement!r}")
-        f = self.front(s)
+    # -- per parameter set ---------------------------------------------------------------
+
+    def _closed(self, s: EstimationSettings, f: _Front) -> dict[str, Array]:
+        """Algorithms 1-3 (eq. 20, 21, 30) per used pendulum sample; Algorithm 3 without N rate."""
         K, L, J = s.pendulum.damping, s.pendulum.inertia, s.pendulum.lever
         a3 = s.alg3
-        phi, phi_d, phi_dd = self.p_phi, f.phi_d, f.phi_dd
-        pg = self.p_gyro
-        alive = (self.p_t - self._p_gyro_t) <= s.gap_s
-        g_d = _take(f.g_d, pg)
-        g = _take(self.g_r, pg)
-        full = ~np.isnan(phi_dd)
+        phi, phi_d, phi_dd, g_d = self.p_phi, f.phi_d, f.phi_dd, f.g_d
         s1, c1 = _clipped_asin((K * phi_d + L * phi_dd) * DEG)  # eq. 20
-        alg1 = np.where(full, phi + s1 * RAD, np.nan)
-        c1 &= full
-        both = alive & full & ~np.isnan(g_d)
         s2, c2 = _clipped_asin((K * phi_d + L * phi_dd - (L - J) * g_d) * DEG)  # eq. 21
-        alg2 = np.where(both, phi + s2 * RAD, np.nan)
         s3, c3 = _clipped_asin((a3.k * phi_d + a3.l * phi_dd + a3.m * g_d) * DEG)  # eq. 30
-        alg3_pre = np.where(both, phi + s3 * RAD, np.nan)  # + N * rate once the bias is known
-        clipped = c1 | ((c2 | c3) & both)
-
-        m = s.kalman.measurement
-        plan = self._plan(s, f, alive, full, both)
-        meas_z = {"accel": self.a_theta, "pendulum": phi, "alg1": alg1, "alg2": alg2, "alg3": alg3_pre,
-                  "model": phi}[m][plan.meas]
-        trace = run_core(
-            plan.blocks, self.g_t, self.g_r, plan.meas_t, meas_z.tolist(), plan.meas_phi,
-            {"model": Z_MODEL, "alg3": Z_ALG3}.get(m, Z_FIXED), plan.role, a3.n, s.pendulum, s.kalman,
-        )
-        # expand to every event: the loop step (gyro sample or taken measurement) at or before it
-        st = plan.step_at
-        kal = _take(np.concatenate([trace.angle_g, trace.angle_m])[plan.step_value], st)
-        bias = _take(np.concatenate([trace.bias_g, trace.bias_m])[plan.step_value], st)
-        bias0 = np.where(np.isnan(bias), 0.0, bias)
-        # per used pendulum sample: the bias in force as it arrived (before its own Kalman update)
-        before = self.p_event - 1
-        p_bias0 = np.where(before >= 0, bias0[np.maximum(before, 0)], 0.0)
-        alg3 = alg3_pre + a3.n * (g - p_bias0)
-        psi = (K * _take(trace.x1, pg) + J * _take(trace.x2, pg)) * RAD
-        model = np.where(alive, phi + psi, np.nan)
-
-        pa = self.p_at
-        values = {
-            "accel": _take(self.a_theta, self.a_at),
-            "pendulum": _take(phi, pa),
-            "alg1": _take(alg1, pa),
-            "alg2": _take(alg2, pa),
-            "alg3": _take(alg3, pa),
-            "kalman": kal,
-            "model": _take(model, pa),
+        return {
+            "alg1": np.where(f.full, phi + s1 * RAD, np.nan),
+            "alg2": np.where(f.both, phi + s2 * RAD, np.nan),
+            "alg3_pre": np.where(f.both, phi + s3 * RAD, np.nan),
+            "clipped": (c1 & f.full) | ((c2 | c3) & f.both),
         }
-        if s.output_filter.enabled:
-            values.update(self._filtered(s, values))
-        values["rate"] = _take(self.g_r, self.g_at) - bias0
-        values["gyro_bias"] = bias
-        clip_event = np.zeros(self.t.size, dtype=bool)
-        clip_event[self.p_event] = clipped
-        return BatchResult(self.t, values, clip_event, (a3.k, a3.l, a3.m, a3.n))
 
-    def _filtered(self, s: EstimationSettings, values: dict[str, Array]) -> dict[str, Array]:
-        held = np.column_stack([values[n] for n in ANGLES])  # after each event
+    def run(self, settings: EstimationSettings, names: Sequence[str] | None = None) -> BatchResult:
+        """Every estimate after every event for ``settings`` (see :class:`BatchResult`).
+        ``names``: only these values (of ``VALUES``); the Kalman/model recursion is skipped
+        when none of kalman, model, rate, gyro_bias (or alg3 with N != 0) is asked for."""
+        return self.run_many([settings], names)[0]
+
+    def run_many(self, settings: Iterable[EstimationSettings], names: Sequence[str] | None = None
+                 ) -> list[BatchResult]:
+        """:meth:`run` for several parameter sets. Sets that share the differentiators and the
+        Kalman measurement plan run the Kalman/model recursion together: its numpy passes take
+        every set at once on a leading axis, only the short float loop over blocks is per set."""
+        sets = list(settings)
+        want = tuple(VALUES if names is None else names)
+        for name in want:
+            if name not in VALUES:
+                raise KeyError(f"unknown estimate {name!r} (known: {', '.join(VALUES)})")
+        prepared = []
+        groups: dict[tuple[object, ...], list[int]] = {}
+        for i, s in enumerate(sets):
+            if s.kalman.measurement not in MEASUREMENTS:
+                raise ValueError(f"unknown Kalman measurement {s.kalman.measurement!r}")
+            f = self.front(s)
+            closed = self._closed(s, f)
+            core = bool(_CORE_NAMES.intersection(want)) or ("alg3" in want and s.alg3.n != 0.0)
+            plan = self._plan(s, f) if core else None
+            prepared.append((s, f, closed, plan))
+            if plan is not None:
+                groups.setdefault((f.key, s.kalman.measurement, s.kalman.update_hz), []).append(i)
+        traces = self._traces(prepared, groups)
+        return [self._result(*prepared[i], traces.get(i), want) for i in range(len(sets))]
+
+    def _core_key(self, s: EstimationSettings, f: _Front) -> tuple[object, ...]:
+        return (f.key, s.pendulum, s.kalman, s.alg3 if s.kalman.measurement == "alg3" else None)
+
+    def _traces(self, prepared: list, groups: dict[tuple[object, ...], list[int]]) -> dict[int, CoreTrace]:
+        out: dict[int, CoreTrace] = {}
+        for members in groups.values():
+            todo = []
+            for i in members:
+                s, f, _, _ = prepared[i]
+                hit = self._cores.get(self._core_key(s, f))
+                if hit is not None:
+                    out[i] = hit
+                else:
+                    todo.append(i)
+            if not todo:
+                continue
+            s0, f0, _, plan = prepared[todo[0]]
+            m = s0.kalman.measurement
+            mode = {"model": Z_MODEL, "alg3": Z_ALG3}.get(m, Z_FIXED)
+            core_sets = []
+            for i in todo:
+                s, _, closed, _ = prepared[i]
+                src = {"accel": self.a_theta, "pendulum": self.p_phi, "model": self.p_phi,
+                       "alg1": closed["alg1"], "alg2": closed["alg2"], "alg3": closed["alg3_pre"]}[m]
+                core_sets.append(CoreSet(s.pendulum, s.kalman, s.alg3.n, src[plan.meas].tolist()))
+            for i, tr in zip(todo, run_core(plan.blocks, self.g_t, self.g_r, plan.meas_t, plan.meas_phi, mode,
+                                            plan.role, core_sets)):
+                out[i] = tr
+                s, f, _, _ = prepared[i]
+                if len(self._cores) >= _CORE_CACHE:
+                    self._cores.pop(next(iter(self._cores)))
+                self._cores[self._core_key(s, f)] = tr
+        return out
+
+    def _result(self, s: EstimationSettings, f: _Front, closed: dict[str, Array], plan: _Plan | None,
+                trace: CoreTrace | None, want: tuple[str, ...]) -> BatchResult:
+        a3 = s.alg3
+        src: dict[str, tuple[Array, Index]] = {}
+        pa = self.p_at
+        if "accel" in want:
+            src["accel"] = (self.a_theta, self.a_at)
+        if "pendulum" in want:
+            src["pendulum"] = (self.p_phi, pa)
+        for name in ("alg1", "alg2"):
+            if name in want:
+                src[name] = (closed[name], pa)
+        alg3 = closed["alg3_pre"]
+        if trace is not None and plan is not None:
+            st = plan.step_at
+            kal = np.concatenate([trace.angle_g, trace.angle_m])[plan.step_value]
+            bias = np.concatenate([trace.bias_g, trace.bias_m])[plan.step_value]
+            bias0 = np.where(np.isnan(bias), 0.0, bias)
+            if "alg3" in want:  # N times the rate with the bias in force as the sample arrived
+                p_bias0 = np.where(self.p_event > 0, take(bias0, st[self._p_before]), 0.0)
+                alg3 = alg3 + a3.n * (f.g - p_bias0)
+            if "kalman" in want:
+                src["kalman"] = (kal, st)
+            if "model" in want:
+                psi = (s.pendulum.damping * take(trace.x1, self.p_gyro) + s.pendulum.lever
+                       * take(trace.x2, self.p_gyro)) * RAD
+                src["model"] = (np.where(f.alive, self.p_phi + psi, np.nan), pa)
+            if "rate" in want:
+                g_ev = take(self.g_r, self.g_at)
+                src["rate"] = (g_ev - take(bias0, st), np.arange(self.t.size))
+            if "gyro_bias" in want:
+                src["gyro_bias"] = (bias, st)
+        if "alg3" in want:
+            src["alg3"] = (alg3, pa)
+        src = {name: src[name] for name in VALUES if name in src}
+        if s.output_filter.enabled:
+            src.update(self._filtered(s, src))
+        clip_event = np.zeros(self.t.size, dtype=bool)
+        clip_event[self.p_event] = closed["clipped"]
+        return BatchResult(self.t, src, clip_event, (a3.k, a3.l, a3.m, a3.n))
+
+    def _filtered(self, s: EstimationSettings, src: dict[str, tuple[Array, Index]]) -> dict[str, tuple[Array, Index]]:
+        """The output FIR on each angle (channels are independent), per event."""
+        names = [n for n in ANGLES if n in src]
+        if not names:
+            return {}
+        held = np.column_stack([take(*src[n]) for n in names])  # after each event
         ue = np.flatnonzero(self.used)
         before = np.full((ue.size, held.shape[1]), np.nan)
         before[1:] = held[ue[:-1]]  # held just before each used sample: after the previous used one
         out = filter_held(s.output_filter, self.t[ue].tolist(), before)
-        idx = _last_before(self.used)
-        filtered = np.full(held.shape, np.nan)
-        ok = idx >= 0
-        filtered[ok] = out[idx[ok]]
-        return {n: filtered[:, i] for i, n in enumerate(ANGLES)}
-
-    def run_many(self, settings: Iterable[EstimationSettings]) -> list[BatchResult]:
-        """:meth:`run` for several parameter sets; the differentiators are shared where equal."""
-        return [self.run(s) for s in settings]
+        idx = np.cumsum(self.used) - 1
+        return {n: (out[:, i].copy(), idx) for i, n in enumerate(names)}
 
 
-def run_batch(settings: EstimationSettings, inputs: BatchInputs) -> BatchResult:
+def run_batch(settings: EstimationSettings, inputs: BatchInputs, names: Sequence[str] | None = None) -> BatchResult:
     """One batch evaluation of the whole bank (see :class:`BatchBank` to evaluate it many times)."""
-    return BatchBank(inputs).run(settings)
+    return BatchBank(inputs).run(settings, names)
