@@ -11,13 +11,15 @@ in feed order, and reproduces the streaming channel after each of them:
 * :func:`local_quadratic` -- the least-squares quadratic over the last ``w`` samples,
   its sums taken afresh per window (referenced to the newest sample) on a sliding
   window view; the stream keeps running sums rebuilt every ``w`` samples: the same
-  fit up to rounding.
+  fit up to rounding. The timestamps' sums (:func:`time_sums`) are kept apart, so a
+  change of prefilter reuses them.
 * :func:`window_slope` -- eq. (22), ``(G_k - G_{k-w}) / (t_k - t_{k-w})``.
 """
 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
@@ -73,41 +75,67 @@ def prefilter(t: Array, x: Array, restart: NDArray[np.bool_], hz: float, order: 
     return v
 
 
-def local_quadratic(t: Array, y: Array, pos: NDArray[np.int64], window: int) -> tuple[Array, Array]:
-    """(slope, curvature) at each sample of the quadratic fitted to its last ``w`` samples; nan until full."""
+@dataclass(frozen=True)
+class TimeSums:
+    """The timestamps' part of the quadratic fit per window (reused when only the
+    prefilter changes): ``u`` = each window's times minus its newest, and the sums of
+    its powers with the cofactors of the normal equations."""
+
+    w: int
+    u: Array  # (windows, w)
+    u2: Array
+    s1: Array
+    s2: Array
+    s3: Array
+    m0: Array
+    m1: Array
+    m2: Array
+    s4: Array
+    det: Array
+
+
+def time_sums(t: Array, window: int) -> TimeSums | None:
     w = max(3, int(window))
-    n = y.size
-    d1 = np.full(n, np.nan)
-    d2 = np.full(n, np.nan)
-    if n < w:
-        return d1, d2
-    tw = sliding_window_view(t, w)  # row j: samples j .. j+w-1, newest last
-    yw = sliding_window_view(y, w)
-    last = slice(w - 1, None)
-    u = tw - t[last, None]
-    v = yw - y[last, None]
+    if t.size < w:
+        return None
+    u = sliding_window_view(t, w) - t[w - 1:, None]  # row j: samples j .. j+w-1, newest last
     u2 = u * u
     s0 = float(w)
     s1 = u.sum(axis=1)
     s2 = u2.sum(axis=1)
-    s3 = (u2 * u).sum(axis=1)
-    s4 = (u2 * u2).sum(axis=1)
-    r0 = v.sum(axis=1)
-    r1 = (v * u).sum(axis=1)
-    r2 = (v * u2).sum(axis=1)
+    s3 = np.einsum("ij,ij->i", u2, u)
+    s4 = np.einsum("ij,ij->i", u2, u2)
     m0 = s2 * s4 - s3 * s3
     m1 = s1 * s4 - s2 * s3
     m2 = s1 * s3 - s2 * s2
     det = s0 * m0 - s1 * m1 + s2 * m2
+    return TimeSums(w, u, u2, s1, s2, s3, m0, m1, m2, s4, det)
+
+
+def local_quadratic(ts: TimeSums | None, y: Array, pos: NDArray[np.int64], window: int) -> tuple[Array, Array]:
+    """(slope, curvature) at each sample of the quadratic fitted to its last ``w`` samples
+    (``LocalQuadratic``); nan until the window is full since the last restart."""
+    w = max(3, int(window))
+    n = y.size
+    d1 = np.full(n, np.nan)
+    d2 = np.full(n, np.nan)
+    if ts is None:
+        return d1, d2
+    v = sliding_window_view(y, w) - y[w - 1:, None]
+    r0 = v.sum(axis=1)
+    r1 = np.einsum("ij,ij->i", v, ts.u)
+    r2 = np.einsum("ij,ij->i", v, ts.u2)
+    s0, s1, s2, s3, s4 = float(w), ts.s1, ts.s2, ts.s3, ts.s4
     # Cramer's rule on the normal equations, as LocalQuadratic.derivatives
-    db = s0 * (r1 * s4 - s3 * r2) - r0 * m1 + s2 * (s1 * r2 - r1 * s2)
-    dc = s0 * (s2 * r2 - r1 * s3) - s1 * (s1 * r2 - r1 * s2) + r0 * m2
+    db = s0 * (r1 * s4 - s3 * r2) - r0 * ts.m1 + s2 * (s1 * r2 - r1 * s2)
+    dc = s0 * (s2 * r2 - r1 * s3) - s1 * (s1 * r2 - r1 * s2) + r0 * ts.m2
     with np.errstate(divide="ignore", invalid="ignore"):
-        b = db / det
-        c = dc / det
-    bad = det == 0.0
+        b = db / ts.det
+        c = dc / ts.det
+    bad = ts.det == 0.0
     b[bad] = np.nan
     c[bad] = np.nan
+    last = slice(w - 1, None)
     d1[last] = b  # the reference is the newest sample: u_n = 0
     d2[last] = 2.0 * c
     full = pos >= w - 1

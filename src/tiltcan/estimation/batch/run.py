@@ -12,7 +12,7 @@ parameter sets at once with :meth:`BatchBank.run_many`.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Iterable, Sequence
+from typing import Any, Callable, Iterable, Sequence
 
 import numpy as np
 from numpy.typing import NDArray
@@ -21,7 +21,7 @@ from tiltcan.estimation.algorithms import DEG, RAD
 from tiltcan.estimation.batch.core import (
     Z_ALG3, Z_FIXED, Z_MODEL, Blocks, CoreSet, CoreTrace, blocks, run_core, schedule,
 )
-from tiltcan.estimation.batch.frontend import local_quadratic, prefilter, segments, window_slope
+from tiltcan.estimation.batch.frontend import local_quadratic, prefilter, segments, time_sums, window_slope
 from tiltcan.estimation.batch.inputs import ACCEL, GYRO, PENDULUM, BatchInputs
 from tiltcan.estimation.batch.output_filter import filter_held
 from tiltcan.estimation.batch.result import ANGLES, VALUES, BatchResult, take
@@ -31,6 +31,7 @@ Array = NDArray[np.float64]
 Index = NDArray[np.int64]
 _CORE_NAMES = frozenset({"kalman", "model", "rate", "gyro_bias"})
 _CORE_CACHE = 8  # Kalman/model runs kept per bank
+_PART_CACHE = 16  # differentiator pieces kept per bank
 
 
 def _clipped_asin(x: Array) -> tuple[Array, NDArray[np.bool_]]:
@@ -96,24 +97,42 @@ class BatchBank:
         self._fronts: dict[tuple[object, ...], _Front] = {}
         self._plans: dict[tuple[object, ...], _Plan] = {}
         self._cores: dict[tuple[object, ...], CoreTrace] = {}
+        self._parts: dict[tuple[object, ...], Any] = {}
 
     # -- what the parameters under fit do not touch ----------------------------------
 
-    def front(self, settings: EstimationSettings) -> _Front:
-        d = settings.differentiator
-        key = (d.window, d.prefilter_hz, d.prefilter_order, settings.gap_s)
-        hit = self._fronts.get(key)
+    def _cached(self, key: tuple[object, ...], make: Callable[[], Any]) -> Any:
+        hit = self._parts.get(key)
         if hit is None:
-            restart, pos = segments(self.p_t, settings.gap_s)
-            y = prefilter(self.p_t, self.p_phi, restart, d.prefilter_hz, d.prefilter_order)
-            phi_d, phi_dd = local_quadratic(self.p_t, y, pos, d.window)
-            grestart, gpos = segments(self.g_t, settings.gap_s)
-            gy = prefilter(self.g_t, self.g_r, grestart, d.prefilter_hz, d.prefilter_order)
-            g_d = take(window_slope(self.g_t, gy, gpos, d.window), self.p_gyro)
-            alive = (self.p_t - self._p_gyro_t) <= settings.gap_s
-            full = ~np.isnan(phi_dd)
-            hit = self._fronts[key] = _Front(key, phi_d, phi_dd, g_d, take(self.g_r, self.p_gyro), alive, full,
-                                             alive & full & ~np.isnan(g_d), grestart)
+            if len(self._parts) >= _PART_CACHE:
+                self._parts.pop(next(iter(self._parts)))
+            hit = self._parts[key] = make()
+        return hit
+
+    def front(self, settings: EstimationSettings) -> _Front:
+        """The differentiators for ``settings`` (cached: segments per gap, prefiltered inputs
+        per prefilter, the quadratic's time sums per window)."""
+        d = settings.differentiator
+        gap = settings.gap_s
+        key = (d.window, d.prefilter_hz, d.prefilter_order, gap)
+        hit = self._fronts.get(key)
+        if hit is not None:
+            return hit
+        (restart, pos), (grestart, gpos) = self._cached(
+            ("seg", gap), lambda: (segments(self.p_t, gap), segments(self.g_t, gap)))
+        y, gy = self._cached(("pre", d.prefilter_hz, d.prefilter_order, gap), lambda: (
+            prefilter(self.p_t, self.p_phi, restart, d.prefilter_hz, d.prefilter_order),
+            prefilter(self.g_t, self.g_r, grestart, d.prefilter_hz, d.prefilter_order)))
+        ts = self._cached(("tsum", max(3, int(d.window))), lambda: time_sums(self.p_t, d.window))
+        phi_d, phi_dd = local_quadratic(ts, y, pos, d.window)
+        g_d = take(window_slope(self.g_t, gy, gpos, d.window), self.p_gyro)
+        alive = (self.p_t - self._p_gyro_t) <= gap
+        full = ~np.isnan(phi_dd)
+        hit = _Front(key, phi_d, phi_dd, g_d, take(self.g_r, self.p_gyro), alive, full,
+                     alive & full & ~np.isnan(g_d), grestart)
+        if len(self._fronts) >= _PART_CACHE:
+            self._fronts.pop(next(iter(self._fronts)))
+        self._fronts[key] = hit
         return hit
 
     def _plan(self, s: EstimationSettings, f: _Front) -> _Plan:
@@ -147,6 +166,8 @@ class BatchBank:
         phi_taken = self.p_phi[taken] if m != "accel" else meas_t[taken]
         plan = _Plan(taken, meas_t[taken].tolist(), phi_taken.tolist(), role[role > 0].tolist(), blk, order,
                      np.maximum.accumulate(step_of_event) if step_of_event.size else step_of_event)
+        if len(self._plans) >= _PART_CACHE:
+            self._plans.pop(next(iter(self._plans)))
         self._plans[key] = plan
         return plan
 
