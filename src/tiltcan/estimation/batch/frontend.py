@@ -6,8 +6,8 @@ in feed order, and reproduces the streaming channel after each of them:
 * :func:`segments` -- restart flags (first sample, or more than ``gap_s`` after the last).
 * :func:`prefilter` -- the cascade of exact first-order sections. Each section is
   the linear time-varying recursion ``y_k = e_k y_{k-1} + c_k`` (``e_k = exp(-dt_k / tau)``,
-  first-order hold), a restart being ``e = 0, c = x``; solved with an associative
-  prefix scan of affine maps (log2(n) numpy passes), not a loop.
+  first-order hold), a restart being ``e = 0, c = x``; solved with a blocked scan
+  (one numpy pass per position of a 64-sample block, a float loop over blocks).
 * :func:`local_quadratic` -- the least-squares quadratic over the last ``w`` samples,
   its sums taken afresh per window (referenced to the newest sample) on a sliding
   window view; the stream keeps running sums rebuilt every ``w`` samples: the same
@@ -39,17 +39,39 @@ def segments(t: Array, gap_s: float) -> tuple[NDArray[np.bool_], NDArray[np.int6
     return restart, np.arange(n) - seg_start
 
 
+SCAN_BLOCK = 64  # samples per block of the blocked scan
+
+
 def affine_scan(a: Array, c: Array) -> Array:
-    """y_k = a_k y_{k-1} + c_k with y_{-1} = 0, for all k (Hillis-Steele prefix scan)."""
-    a = a.copy()
-    y = c.copy()
-    n = y.shape[-1]
-    s = 1
-    while s < n:
-        y[..., s:] = a[..., s:] * y[..., :-s] + y[..., s:]
-        a[..., s:] = a[..., s:] * a[..., :-s]
-        s *= 2
-    return y
+    """y_k = a_k y_{k-1} + c_k with y_{-1} = 0, for all k (1-D), as a blocked scan.
+
+    The samples are laid out in blocks of ``SCAN_BLOCK``: one numpy pass per position
+    runs the recursion inside every block at once from a zero start, together with the
+    product of the a's (``np.cumprod`` along the block); a float loop over the blocks
+    carries each block's end into the next; one vector operation adds ``A_k y_start``.
+    O(n) work, the same terms as the sequential recursion, associated differently.
+    """
+    n = c.size
+    if n == 0:
+        return c.copy()
+    B = SCAN_BLOCK
+    nb = -(-n // B)
+    pad = nb * B - n
+    aa = np.concatenate([a, np.ones(pad)]).reshape(nb, B).T.copy()  # (position, block)
+    cc = np.concatenate([c, np.zeros(pad)]).reshape(nb, B).T
+    y = np.empty_like(cc)
+    y[0] = cc[0]
+    for p in range(1, B):
+        y[p] = aa[p] * y[p - 1] + cc[p]
+    A = np.cumprod(aa, axis=0)
+    carry = [0.0] * nb
+    prev = 0.0
+    ends, prods = y[-1].tolist(), A[-1].tolist()
+    for i in range(nb):  # y at each block's end, from the previous block's
+        carry[i] = prev
+        prev = ends[i] + prods[i] * prev
+    y += A * np.asarray(carry)[None, :]
+    return y.T.reshape(-1)[:n]
 
 
 def prefilter(t: Array, x: Array, restart: NDArray[np.bool_], hz: float, order: int) -> Array:

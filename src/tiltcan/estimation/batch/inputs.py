@@ -108,14 +108,16 @@ class BatchInputs:
     def n_events(self) -> int:
         return int(self.kind.size)
 
+    def flat_rows(self) -> NDArray[np.int64]:
+        """Per event: its row in pendulum + gyro + accel + other samples laid end to end."""
+        off = np.cumsum([0, self.pendulum_t.size, self.gyro_t.size, self.accel_t.size])
+        k = self.kind.astype(np.intp)
+        return off[k] + self.index  # kind -1 (OTHER) picks the last offset: the other rows
+
     def event_t(self) -> Array:
         """Each event's timestamp, in feed order."""
-        out = np.empty(self.kind.size)
-        for code, arr in ((PENDULUM, self.pendulum_t), (GYRO, self.gyro_t), (ACCEL, self.accel_t),
-                          (OTHER, self.other_t)):
-            sel = self.kind == code
-            out[sel] = arr[self.index[sel]]
-        return out
+        flat = np.concatenate([self.pendulum_t, self.gyro_t, self.accel_t, self.other_t])
+        return flat[self.flat_rows()]
 
     def masks(self) -> tuple[NDArray[np.bool_], NDArray[np.bool_], NDArray[np.bool_]]:
         """Which pendulum, gyro and accel samples the bank uses (per input's rows)."""

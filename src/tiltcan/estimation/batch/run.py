@@ -73,13 +73,10 @@ class BatchBank:
     def __init__(self, inputs: BatchInputs) -> None:
         self.inputs = inputs
         pm, gm, am = inputs.masks()
-        kind, index = inputs.kind, inputs.index
-        used = np.zeros(kind.size, dtype=bool)
-        for code, mask in ((PENDULUM, pm), (GYRO, gm), (ACCEL, am)):
-            sel = kind == code
-            used[sel] = mask[index[sel]]
-        self.used = used
-        self.t = inputs.event_t()
+        kind = inputs.kind
+        rows = inputs.flat_rows()
+        self.used = used = np.concatenate([pm, gm, am, np.zeros(inputs.other_t.size, dtype=bool)])[rows]
+        self.t = np.concatenate([inputs.pendulum_t, inputs.gyro_t, inputs.accel_t, inputs.other_t])[rows]
         self.p_t, self.p_phi = inputs.pendulum_t[pm], inputs.pendulum_deg[pm]
         self.g_t, self.g_r = inputs.gyro_t[gm], inputs.gyro_dps[gm]
         self.a_theta = np.arctan2(inputs.accel_x[am], inputs.accel_y[am]) * RAD  # eq. 1
