@@ -285,3 +285,26 @@ def test_cached_kalman_runs_are_reused_only_when_they_apply():
         changed = with_params(base, k=0.05, n=0.02)
         ref, _, _ = stream(changed, inputs)
         assert_same(ref, bank.run(changed))
+
+
+@pytest.mark.parametrize("window", [3, 16, 41])
+def test_the_quadratic_replays_the_streams_running_sums_exactly(window):
+    """Without a prefilter the differentiator sees the raw samples, and the batch form
+    performs the stream's additions in the stream's order: equal to the last bit, across
+    restarts after gaps too."""
+    from tiltcan.estimation.channels import PendulumChannel
+
+    base = sim_inputs("sigmoid-ride", 4.0, 20)
+    keep = ~((base.pendulum_t > 1.0) & (base.pendulum_t < 1.2)) & ~((base.pendulum_t > 2.5) & (base.pendulum_t < 2.56))
+    t, phi = base.pendulum_t[keep], base.pendulum_deg[keep]
+    settings = with_params(BASE, prefilter_hz=0.0, window=window)
+    ch = PendulumChannel(settings.differentiator, settings.gap_s)
+    ref = []
+    for ti, yi in zip(t.tolist(), phi.tolist()):
+        ch.push(ti, yi)
+        ref.append((ch.phi_d, ch.phi_dd))
+    ref_d, ref_dd = np.array(ref).T
+    assert ch.restarts == 2
+    front = BatchBank(BatchInputs.from_arrays((t, phi), (base.gyro_t, base.gyro_dps))).front(settings)
+    assert np.array_equal(front.phi_d, ref_d, equal_nan=True)
+    assert np.array_equal(front.phi_dd, ref_dd, equal_nan=True)

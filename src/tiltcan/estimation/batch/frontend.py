@@ -8,11 +8,11 @@ in feed order, and reproduces the streaming channel after each of them:
   the linear time-varying recursion ``y_k = e_k y_{k-1} + c_k`` (``e_k = exp(-dt_k / tau)``,
   first-order hold), a restart being ``e = 0, c = x``; solved with a blocked scan
   (one numpy pass per position of a 64-sample block, a float loop over blocks).
-* :func:`local_quadratic` -- the least-squares quadratic over the last ``w`` samples,
-  its sums taken afresh per window (referenced to the newest sample) on a sliding
-  window view; the stream keeps running sums rebuilt every ``w`` samples: the same
-  fit up to rounding. The timestamps' sums (:func:`time_sums`) are kept apart, so a
-  change of prefilter reuses them.
+* :func:`local_quadratic` -- the least-squares quadratic over the last ``w`` samples
+  with the stream's own running sums (rebuilt every ``w`` samples), replayed by a
+  sequential ``np.add.accumulate`` per rebuild period: the same additions in the same
+  order. The timestamps' part (:func:`time_sums`) is kept apart, so a change of
+  prefilter reuses it.
 * :func:`window_slope` -- eq. (22), ``(G_k - G_{k-w}) / (t_k - t_{k-w})``.
 """
 
@@ -99,70 +99,101 @@ def prefilter(t: Array, x: Array, restart: NDArray[np.bool_], hz: float, order: 
 
 @dataclass(frozen=True)
 class TimeSums:
-    """The timestamps' part of the quadratic fit per window (reused when only the
-    prefilter changes): ``u`` = each window's times minus its newest, and the sums of
-    its powers with the cofactors of the normal equations."""
+    """``LocalQuadratic``'s running sums, laid out per rebuild period, for one window.
+
+    The stream rebuilds its sums from the window every ``w`` samples (referenced to
+    the sample it rebuilds at), and in between drops the oldest sample's terms and adds
+    the newest's. Row ``i`` holds period ``i``: the ``w`` window terms of the rebuild
+    (oldest first; zero before a restart), then ``-old, +new`` for each of the next
+    ``w - 1`` samples. ``np.add.accumulate`` along the row -- a sequential sum -- then
+    performs the stream's additions in the stream's order. Only the timestamps'
+    part is here (kept per window and gap); the values' part is per prefilter.
+    """
 
     w: int
-    u: Array  # (windows, w)
-    u2: Array
-    s1: Array
-    s2: Array
-    s3: Array
-    m0: Array
-    m1: Array
-    m2: Array
-    s4: Array
-    det: Array
+    idx: NDArray[np.int64]  # (periods, 3w - 2): sample of each term
+    sign: Array  # +1 added, -1 dropped, 0 absent
+    y_ref: NDArray[np.int64]  # (periods,): the rebuild sample (the sums' reference)
+    u: Array  # t[idx] - t_ref, times sign
+    u2: Array  # u * u, times sign
+    take: tuple[NDArray[np.int64], NDArray[np.int64]]  # (row, column) of each ready sample's sums
+    out: NDArray[np.int64]  # the ready samples
+    un: Array  # their time minus the reference
+    s: tuple[Array, ...]  # s0 .. s4 at the ready samples
+    m: tuple[Array, Array, Array, Array]  # m0, m1, m2, det
 
 
-def time_sums(t: Array, window: int) -> TimeSums | None:
+def time_sums(t: Array, pos: NDArray[np.int64], window: int) -> TimeSums | None:
     w = max(3, int(window))
-    if t.size < w:
+    n = t.size
+    if n == 0:
         return None
-    u = sliding_window_view(t, w) - t[w - 1:, None]  # row j: samples j .. j+w-1, newest last
-    u2 = u * u
-    s0 = float(w)
-    s1 = u.sum(axis=1)
-    s2 = u2.sum(axis=1)
-    s3 = np.einsum("ij,ij->i", u2, u)
-    s4 = np.einsum("ij,ij->i", u2, u2)
+    seg0 = np.arange(n) - pos  # each sample's segment start
+    ref = np.flatnonzero(pos % w == 0)  # rebuilds (LocalQuadratic._rebuild)
+    win = ref[:, None] + np.arange(-w + 1, 1)[None, :]
+    win_ok = win >= seg0[ref][:, None]
+    j = np.arange(1, w)
+    q = ref[:, None] + j[None, :]  # the samples after the rebuild, until the next one
+    q_ok = q < n
+    qc = np.minimum(q, n - 1)
+    q_ok &= seg0[qc] == seg0[ref][:, None]
+    drop_ok = q_ok & (pos[qc] >= w)  # the window was full: the oldest leaves first
+    idx = np.empty((ref.size, 3 * w - 2), dtype=np.int64)
+    sign = np.zeros(idx.shape)
+    idx[:, :w] = np.maximum(win, 0)
+    sign[:, :w] = win_ok
+    idx[:, w::2] = np.maximum(qc - w, 0)
+    sign[:, w::2] = -1.0 * drop_ok
+    idx[:, w + 1::2] = qc
+    sign[:, w + 1::2] = q_ok
+    raw = t[idx] - t[ref][:, None]
+    u = raw * sign
+    u2 = (raw * raw) * sign
+    u3 = ((raw * raw) * raw) * sign
+    u4 = ((raw * raw) * (raw * raw)) * sign
+    cols = np.concatenate([[w - 1], w + 2 * j - 1])  # after each sample of the period
+    rows = np.repeat(np.arange(ref.size), w)
+    cc = np.tile(cols, ref.size)
+    sample = np.concatenate([ref[:, None], q], axis=1).reshape(-1)
+    ok = np.concatenate([np.ones((ref.size, 1), dtype=bool), q_ok], axis=1).reshape(-1)
+    ready = ok & (pos[np.minimum(sample, n - 1)] >= w - 1)
+    rows, cc, out = rows[ready], cc[ready], sample[ready]
+    acc = np.add.accumulate
+    s0, s1, s2, s3, s4 = (acc(a, axis=1)[rows, cc] for a in (sign, u, u2, u3, u4))
     m0 = s2 * s4 - s3 * s3
     m1 = s1 * s4 - s2 * s3
     m2 = s1 * s3 - s2 * s2
     det = s0 * m0 - s1 * m1 + s2 * m2
-    return TimeSums(w, u, u2, s1, s2, s3, m0, m1, m2, s4, det)
+    un = t[out] - t[ref[rows]]
+    return TimeSums(w, idx, sign, ref, u, u2, (rows, cc), out, un, (s0, s1, s2, s3, s4), (m0, m1, m2, det))
 
 
-def local_quadratic(ts: TimeSums | None, y: Array, pos: NDArray[np.int64], window: int) -> tuple[Array, Array]:
-    """(slope, curvature) at each sample of the quadratic fitted to its last ``w`` samples
-    (``LocalQuadratic``); nan until the window is full since the last restart."""
-    w = max(3, int(window))
-    n = y.size
+def local_quadratic(ts: TimeSums | None, y: Array, n: int) -> tuple[Array, Array]:
+    """(slope, curvature) after each sample of the quadratic fitted to its last ``w`` samples
+    (``LocalQuadratic.derivatives``, its running sums replayed); nan until the window is full."""
     d1 = np.full(n, np.nan)
     d2 = np.full(n, np.nan)
-    if ts is None:
+    if ts is None or ts.out.size == 0:
         return d1, d2
-    v = sliding_window_view(y, w) - y[w - 1:, None]
-    r0 = v.sum(axis=1)
-    r1 = np.einsum("ij,ij->i", v, ts.u)
-    r2 = np.einsum("ij,ij->i", v, ts.u2)
-    s0, s1, s2, s3, s4 = float(w), ts.s1, ts.s2, ts.s3, ts.s4
+    v = (y[ts.idx] - y[ts.y_ref][:, None])
+    acc = np.add.accumulate
+    rows, cc = ts.take
+    r0 = acc(v * ts.sign, axis=1)[rows, cc]
+    r1 = acc(v * ts.u, axis=1)[rows, cc]  # v * (u sign) = (v * u) sign: the sign is exact
+    r2 = acc(v * ts.u2, axis=1)[rows, cc]
+    s0, s1, s2, s3, s4 = ts.s
+    m0, m1, m2, det = ts.m
     # Cramer's rule on the normal equations, as LocalQuadratic.derivatives
-    db = s0 * (r1 * s4 - s3 * r2) - r0 * ts.m1 + s2 * (s1 * r2 - r1 * s2)
-    dc = s0 * (s2 * r2 - r1 * s3) - s1 * (s1 * r2 - r1 * s2) + r0 * ts.m2
+    db = s0 * (r1 * s4 - s3 * r2) - r0 * m1 + s2 * (s1 * r2 - r1 * s2)
+    dc = s0 * (s2 * r2 - r1 * s3) - s1 * (s1 * r2 - r1 * s2) + r0 * m2
     with np.errstate(divide="ignore", invalid="ignore"):
-        b = db / ts.det
-        c = dc / ts.det
-    bad = ts.det == 0.0
+        b = db / det
+        c = dc / det
+    bad = det == 0.0
     b[bad] = np.nan
     c[bad] = np.nan
-    last = slice(w - 1, None)
-    d1[last] = b  # the reference is the newest sample: u_n = 0
-    d2[last] = 2.0 * c
-    full = pos >= w - 1
-    d1[~full] = np.nan
-    d2[~full] = np.nan
+    d1[ts.out] = b + 2.0 * c * ts.un
+    d2[ts.out] = 2.0 * c
     return d1, d2
 
 

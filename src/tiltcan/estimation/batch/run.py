@@ -120,8 +120,8 @@ class BatchBank:
         y, gy = self._cached(("pre", d.prefilter_hz, d.prefilter_order, gap), lambda: (
             prefilter(self.p_t, self.p_phi, restart, d.prefilter_hz, d.prefilter_order),
             prefilter(self.g_t, self.g_r, grestart, d.prefilter_hz, d.prefilter_order)))
-        ts = self._cached(("tsum", max(3, int(d.window))), lambda: time_sums(self.p_t, d.window))
-        phi_d, phi_dd = local_quadratic(ts, y, pos, d.window)
+        ts = self._cached(("tsum", max(3, int(d.window)), gap), lambda: time_sums(self.p_t, pos, d.window))
+        phi_d, phi_dd = local_quadratic(ts, y, self.p_t.size)
         g_d = take(window_slope(self.g_t, gy, gpos, d.window), self.p_gyro)
         alive = (self.p_t - self._p_gyro_t) <= gap
         full = ~np.isnan(phi_dd)
