@@ -308,3 +308,13 @@ def test_the_quadratic_replays_the_streams_running_sums_exactly(window):
     front = BatchBank(BatchInputs.from_arrays((t, phi), (base.gyro_t, base.gyro_dps))).front(settings)
     assert np.array_equal(front.phi_d, ref_d, equal_nan=True)
     assert np.array_equal(front.phi_dd, ref_dd, equal_nan=True)
+
+
+@pytest.mark.skipif(not hasattr(BASE, "mount_offset"), reason="estimation.mount_offset arrives with calibrate")
+def test_the_mounting_zero_is_subtracted_as_the_stream_does():
+    inputs = sim_inputs("sigmoid-idle", 3.0, 21)
+    for fir in (False, True):
+        settings = dataclasses.replace(BASE, mount_offset=2.5,
+                                       output_filter=dataclasses.replace(BASE.output_filter, enabled=fir))
+        ref, _, _ = stream(settings, inputs)
+        assert_same(ref, run_batch(settings, inputs))

@@ -287,6 +287,9 @@ class BatchBank:
         src = {name: src[name] for name in VALUES if name in src}
         if s.output_filter.enabled:
             src.update(self._filtered(s, src))
+        off = float(getattr(s, "mount_offset", 0.0))  # the mounting zero (issue 9's calibrate --zero)
+        if off:  # EstimatorBank.estimates subtracts it from every angle it reports
+            src.update({n: (src[n][0] - off, src[n][1]) for n in ANGLES if n in src})
         clip_event = np.zeros(self.t.size, dtype=bool)
         clip_event[self.p_event] = closed["clipped"]
         return BatchResult(self.t, src, clip_event, (a3.k, a3.l, a3.m, a3.n))
