@@ -318,3 +318,16 @@ def test_the_mounting_zero_is_subtracted_as_the_stream_does():
                                        output_filter=dataclasses.replace(BASE.output_filter, enabled=fir))
         ref, _, _ = stream(settings, inputs)
         assert_same(ref, run_batch(settings, inputs))
+
+
+@pytest.mark.parametrize("measurement", ["model", "alg2", "alg1"])
+def test_a_prefilter_change_reruns_what_depends_on_it(measurement):
+    """The plan and the recursion are reused across differentiator changes only where they
+    do not depend on them (the model's measurements do not; Algorithms 1-2's do)."""
+    inputs = sim_inputs("sigmoid-idle", 3.0, 22)
+    bank = BatchBank(inputs)
+    base = kalman(measurement=measurement)
+    bank.run(base)
+    for changed in (with_params(base, prefilter_hz=9.0), with_params(base, window=8)):
+        ref, _, _ = stream(changed, inputs)
+        assert_same(ref, bank.run(changed))

@@ -58,6 +58,8 @@ class _Front:
 
 @dataclass(frozen=True)
 class _Plan:
+    serial: int  # identifies the plan in the recursion cache's keys
+    valid: NDArray[np.bool_]  # the finite measurements it was built for
     meas: Index  # rows (into the measurement source's samples) the filter takes
     meas_t: list[float]
     meas_phi: list[float]
@@ -92,7 +94,8 @@ class BatchBank:
         before = self.p_event - 1
         self._p_before = np.where(before >= 0, before, 0)  # the event before each pendulum sample
         self._fronts: dict[tuple[object, ...], _Front] = {}
-        self._plans: dict[tuple[object, ...], _Plan] = {}
+        self._plans: dict[tuple[object, ...], list[_Plan]] = {}
+        self._serial = 0
         self._cores: dict[tuple[object, ...], CoreTrace] = {}
         self._parts: dict[tuple[object, ...], Any] = {}
 
@@ -134,12 +137,9 @@ class BatchBank:
 
     def _plan(self, s: EstimationSettings, f: _Front) -> _Plan:
         """The measurements the Kalman filter takes and the gyro blocks between them: which
-        measurements are valid (finite) depends on the data and the differentiators only."""
+        measurements are valid (finite) depends on the data and the differentiators only,
+        not on the parameters under fit."""
         m = s.kalman.measurement
-        key = (f.key, m, s.kalman.update_hz)
-        hit = self._plans.get(key)
-        if hit is not None:
-            return hit
         if m == "accel":
             meas_event = np.flatnonzero(self.is_a)
             meas_t = self.t[meas_event]
@@ -150,6 +150,12 @@ class BatchBank:
             valid = {"pendulum": np.ones(meas_event.size, dtype=bool), "alg1": f.full, "alg2": f.both,
                      "alg3": f.both, "model": f.alive}[m].copy()
         valid &= self.g_at[meas_event] >= 0  # the filter needs a gyro sample first
+        # the plan depends on the gap, the schedule and which measurements are finite (often
+        # not on the differentiators at all: the model's are finite whenever the gyro is alive)
+        key = (s.gap_s, m, s.kalman.update_hz)
+        for hit in self._plans.get(key, ()):
+            if np.array_equal(hit.valid, valid):
+                return hit
         vm = np.flatnonzero(valid)
         role = np.asarray(schedule(meas_t[vm].tolist(), s.kalman.update_hz), dtype=np.int64)
         taken = vm[role > 0]
@@ -161,11 +167,13 @@ class BatchBank:
         step_of_event = np.full(self.t.size, -1, dtype=np.int64)
         step_of_event[step_event[order]] = np.arange(order.size)
         phi_taken = self.p_phi[taken] if m != "accel" else meas_t[taken]
-        plan = _Plan(taken, meas_t[taken].tolist(), phi_taken.tolist(), role[role > 0].tolist(), blk, order,
+        self._serial += 1
+        plan = _Plan(self._serial, valid, taken, meas_t[taken].tolist(), phi_taken.tolist(), role[role > 0].tolist(), blk, order,
                      np.maximum.accumulate(step_of_event) if step_of_event.size else step_of_event)
-        if len(self._plans) >= _PART_CACHE:
-            self._plans.pop(next(iter(self._plans)))
-        self._plans[key] = plan
+        kept = self._plans.setdefault(key, [])
+        if len(kept) >= _PART_CACHE:
+            kept.pop(0)
+        kept.append(plan)
         return plan
 
     # -- per parameter set ---------------------------------------------------------------
@@ -212,20 +220,24 @@ class BatchBank:
             plan = self._plan(s, f) if core else None
             prepared.append((s, f, closed, plan))
             if plan is not None:
-                groups.setdefault((f.key, s.kalman.measurement, s.kalman.update_hz), []).append(i)
+                groups.setdefault((plan.serial,), []).append(i)
         traces = self._traces(prepared, groups)
         return [self._result(*prepared[i], traces.get(i), want) for i in range(len(sets))]
 
-    def _core_key(self, s: EstimationSettings, f: _Front) -> tuple[object, ...]:
-        return (f.key, s.pendulum, s.kalman, s.alg3 if s.kalman.measurement == "alg3" else None)
+    def _core_key(self, s: EstimationSettings, f: _Front, plan: _Plan) -> tuple[object, ...]:
+        """What the recursion depends on: the plan, the model and the filter, and the
+        measurement's own parameters when it is one of Algorithms 1-3."""
+        m = s.kalman.measurement
+        return (plan.serial, s.pendulum, s.kalman, f.key if m in ("alg1", "alg2", "alg3") else None,
+                s.alg3 if m == "alg3" else None)
 
     def _traces(self, prepared: list, groups: dict[tuple[object, ...], list[int]]) -> dict[int, CoreTrace]:
         out: dict[int, CoreTrace] = {}
         for members in groups.values():
             todo = []
             for i in members:
-                s, f, _, _ = prepared[i]
-                hit = self._cores.get(self._core_key(s, f))
+                s, f, _, plan = prepared[i]
+                hit = self._cores.get(self._core_key(s, f, plan))
                 if hit is not None:
                     out[i] = hit
                 else:
@@ -244,10 +256,10 @@ class BatchBank:
             for i, tr in zip(todo, run_core(plan.blocks, self.g_t, self.g_r, plan.meas_t, plan.meas_phi, mode,
                                             plan.role, core_sets)):
                 out[i] = tr
-                s, f, _, _ = prepared[i]
+                s, f, _, plan_i = prepared[i]
                 if len(self._cores) >= _CORE_CACHE:
                     self._cores.pop(next(iter(self._cores)))
-                self._cores[self._core_key(s, f)] = tr
+                self._cores[self._core_key(s, f, plan_i)] = tr
         return out
 
     def _result(self, s: EstimationSettings, f: _Front, closed: dict[str, Array], plan: _Plan | None,
