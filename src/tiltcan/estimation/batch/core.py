@@ -18,8 +18,8 @@ with a known input:
 3. For every block at once again, the model at each gyro sample from its block's
    start state, with the streaming step's arithmetic (``PendulumModel.step``).
 
-A leading parameter axis is not needed here: the caller loops over parameter sets
-and shares the block layout (it depends on the data and the update schedule only).
+Several parameter sets share the block layout (it depends on the data and the
+update schedule only): steps 1 and 3 take them on a leading axis, step 2 runs per set.
 """
 
 from __future__ import annotations
