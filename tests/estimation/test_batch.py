@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import warnings
 from functools import lru_cache
 
 import numpy as np
@@ -98,7 +99,10 @@ def test_batch_matches_stream_on_simulated_scenarios(scenario, seconds, seed, vi
     with_params(BASE, prefilter_hz=0.0, window=5),
     with_params(BASE, prefilter_order=4, window=40, damping=0.03, inertia=0.007, lever=0.002),
     with_params(BASE, k=0.03, l=0.008, m=-0.004, n=0.01),
-], ids=[*MEASUREMENTS, "filterpy", "update-every", "fir", "no-prefilter", "order4", "alg3"])
+    with_params(BASE, inertia=0.0, damping=0.0),  # probes a Newton step may make, out of bounds:
+    with_params(BASE, inertia=-0.01),  # the model's step is skipped (d <= 0), as in the stream
+], ids=[*MEASUREMENTS, "filterpy", "update-every", "fir", "no-prefilter", "order4", "alg3", "zero-inertia",
+        "negative-inertia"])
 def test_batch_matches_stream_for_settings(settings):
     inputs = sim_inputs("sigmoid-ride", 4.0, 7)
     ref, _, _ = stream(settings, inputs)
@@ -331,3 +335,23 @@ def test_a_prefilter_change_reruns_what_depends_on_it(measurement):
     for changed in (with_params(base, prefilter_hz=9.0), with_params(base, window=8)):
         ref, _, _ = stream(changed, inputs)
         assert_same(ref, bank.run(changed))
+
+
+def test_a_diverging_model_diverges_in_both_forms():
+    """A tiny negative inertia makes the model unstable: both forms agree while the values
+    are physical, and both leave that range (to 1e289, then overflow) at the same events.
+    Past overflow the nan pattern may differ (inf * 0 in the batch's block maps)."""
+    inputs = sim_inputs("sigmoid-ride", 4.0, 7)
+    settings = with_params(BASE, inertia=-1.0e-5)
+    ref, _, _ = stream(settings, inputs)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # quietly, as the stream's floats
+        got = run_batch(settings, inputs)
+    for name in ("model", "kalman"):
+        a, b = ref[name], got[name]
+        with np.errstate(invalid="ignore"):
+            wild_a = ~(np.abs(a) < 1e3)
+            wild_b = ~(np.abs(b) < 1e3)
+        assert wild_a[-1] and np.array_equal(wild_a, wild_b), name
+        ok = ~wild_a
+        assert np.max(np.abs(a[ok] - b[ok])) <= TOL, name

@@ -221,8 +221,11 @@ class BatchBank:
             prepared.append((s, f, closed, plan))
             if plan is not None:
                 groups.setdefault((plan.serial,), []).append(i)
-        traces = self._traces(prepared, groups)
-        return [self._result(*prepared[i], traces.get(i), want) for i in range(len(sets))]
+        # IEEE arithmetic without warnings, as the stream's Python floats: a diverging probe
+        # (e.g. a negative inertia) overflows to inf/nan quietly in both
+        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+            traces = self._traces(prepared, groups)
+            return [self._result(*prepared[i], traces.get(i), want) for i in range(len(sets))]
 
     def _core_key(self, s: EstimationSettings, f: _Front, plan: _Plan) -> tuple[object, ...]:
         """What the recursion depends on: the plan, the model and the filter, and the
