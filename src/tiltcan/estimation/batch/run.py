@@ -43,7 +43,7 @@ def _clipped_asin(x: Array) -> tuple[Array, NDArray[np.bool_]]:
 @dataclass(frozen=True)
 class _Front:
     """What depends on the differentiators and the gap only, per used pendulum sample
-    (``phi_d`` .. ``g``) or per used gyro sample (``g_d_rows``, ``gyro_gap``)."""
+    (``phi_d`` .. ``both``) or per used gyro sample (``gyro_gap``: its restarts)."""
 
     key: tuple[object, ...]
     phi_d: Array
