@@ -1,4 +1,8 @@
-"""``tiltcan evaluate OUT --truth FILE | --inputs IN``: score output frames against a reference."""
+"""``tiltcan evaluate LOG [--truth FILE | --inputs IN] [--plot DIR]``: score output frames against a reference.
+
+LOG is tiltcan's output log, or an input log that is run through the pipeline first
+(its truth sidecar found beside it): :mod:`tiltcan.evalsource`. Figures: :mod:`tiltcan.plots`.
+"""
 
 from __future__ import annotations
 
@@ -8,6 +12,8 @@ import sys
 from pathlib import Path
 
 from typing import TYPE_CHECKING
+
+from tiltcan.cli.common import add_settings_options, settings_from_args
 
 if TYPE_CHECKING:  # the CLI imports every subcommand to build its parser: keep that cheap
     from rich.table import Table
@@ -21,15 +27,22 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
         help="score tiltcan's output log against the true tilt",
         description=(
             "Decode tiltcan's output frames (E2E checked, SNA as gaps) and report each angle "
-            "signal's error against the simulator's truth sidecar or a rig's PotAngle."
+            "signal's error against the simulator's truth sidecar or a rig's PotAngle. Given an "
+            "input log (e.g. sim.log), the pipeline runs over it first and LOG.truth.npz beside "
+            "it is the reference."
         ),
     )
-    parser.add_argument("output", type=Path, metavar="OUT", help="log of tiltcan's output frames")
-    ref = parser.add_mutually_exclusive_group(required=True)
+    parser.add_argument("output", type=Path, metavar="LOG",
+                        help="log of tiltcan's output frames, or an input log to process first")
+    ref = parser.add_mutually_exclusive_group()
     ref.add_argument("--truth", type=Path, metavar="FILE", help="truth sidecar written by 'tiltcan simulate' (*.truth.npz)")
     ref.add_argument("--inputs", type=Path, metavar="IN", help="input log whose PotAngle is the reference")
     parser.add_argument("--settle", type=float, default=1.0, metavar="S", help="seconds ignored at the start (default 1)")
     parser.add_argument("--json", action="store_true", help="print the scores as JSON on stdout")
+    parser.add_argument("--plot", type=Path, metavar="DIR", help="write figures (PNG) into DIR (needs matplotlib)")
+    parser.add_argument("--svg", action="store_true", help="with --plot: SVG beside each PNG")
+    parser.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+    add_settings_options(parser)
     parser.set_defaults(func=_do_evaluate)
 
 
@@ -47,18 +60,31 @@ def scores_table(scores: "list[Score]", title: str) -> "Table":
 def _do_evaluate(args: argparse.Namespace) -> int:
     from rich.console import Console
 
-    from tiltcan.evaluation import decode_outputs, load_truth, pot_reference, score
-    from tiltcan.logs import read_frames
+    from tiltcan import evalsource
+    from tiltcan.cli.progress import track
+    from tiltcan.evaluation import score
 
-    reference = load_truth(args.truth) if args.truth else pot_reference(read_frames(args.inputs))
-    series, bad = decode_outputs(read_frames(args.output))
-    scores = score(series, reference, settle_s=args.settle)
+    settings = settings_from_args(args)
+    wrap = lambda frames, what: track(frames, what, quiet=args.quiet, every=1024)  # noqa: E731
+    ev = evalsource.load(args.output, settings, args.truth, args.inputs, wrap)
+    scores = score(ev.series, ev.reference, settle_s=args.settle)
+    figures = []
+    if args.plot is not None:
+        from tiltcan import plots
+
+        figures = plots.evaluation_figures(ev, scores, args.plot, svg=args.svg, settle_s=args.settle,
+                                           title=args.output.name)
+    bad = ev.e2e_failures
     if args.json:
-        json.dump({"e2e_failures": bad, "scores": [s.__dict__ for s in scores]}, sys.stdout, indent=2)
+        json.dump({"e2e_failures": bad, "scores": [s.__dict__ for s in scores],
+                   "figures": [str(f) for f in figures]}, sys.stdout, indent=2)
         print()
     else:
         console = Console()
-        console.print(scores_table(scores, f"{args.output}: error against {args.truth or args.inputs}"))
+        what = f"{args.output} (processed here)" if ev.processed else str(args.output)
+        console.print(scores_table(scores, f"{what}: error against {ev.reference_name}"))
+        for f in figures:
+            console.print(f"figure: {f}")
         if bad:
             console.print(f"[red]{bad} output frames failed E2E or could not be decoded[/red]")
     return 0 if not bad else 1

@@ -28,7 +28,7 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
     )
     parser.add_argument("input", type=Path, metavar="IN", help="input CAN log")
     parser.add_argument("-o", "--output", type=Path, required=True, metavar="OUT", help="output CAN log")
-    parser.add_argument("-q", "--quiet", action="store_true", help="no summary on stderr")
+    parser.add_argument("-q", "--quiet", action="store_true", help="no progress bar or summary on stderr")
     add_settings_options(parser)
     parser.set_defaults(func=_do_process)
 
@@ -60,9 +60,11 @@ def _do_process(args: argparse.Namespace) -> int:
         raise LogFormatError(f"output log {args.output}: is the input log; choose another file")
     from rich.console import Console
 
+    from tiltcan.cli.progress import bar
     from tiltcan.logs import process_log
 
-    report = process_log(args.input, args.output, settings)
+    with bar(f"processing {args.input.name} (frames)", quiet=args.quiet) as advance:
+        report = process_log(args.input, args.output, settings, progress=advance)
     if not args.quiet:
         print_report(report, Console(file=sys.stderr))
     return 0

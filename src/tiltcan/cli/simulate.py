@@ -10,7 +10,7 @@ from tiltcan.errors import TiltcanError
 
 EXIT_OK = 0
 EXIT_USAGE = 2
-_PROGRESS_SECONDS = 30.0  # show a progress bar for runs longer than this (simulated seconds)
+_PROGRESS_SECONDS = 10.0  # a progress bar for runs longer than this (simulated seconds; ~2 s of work)
 
 
 def add_subparser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:  # type: ignore[type-arg]
@@ -73,20 +73,14 @@ def _run(args: argparse.Namespace) -> int:
     seconds = scenario.seconds if args.seconds is None else args.seconds
     if not out.parent.is_dir():
         raise SimulationError(f"output directory {str(out.parent)!r} does not exist")
-    show = not args.quiet and seconds > _PROGRESS_SECONDS and sys.stderr.isatty()
-    if show:
-        from rich.progress import Progress
+    from tiltcan.cli.progress import bar, fraction_callback
 
-        with Progress(transient=True) as bar:
-            sim_task = bar.add_task("simulating", total=1.0)
-            result = simulate(args.scenario, seconds, args.vibration, args.seed, rig,
-                              progress=lambda f: bar.update(sim_task, completed=f))
-            log_task = bar.add_task(f"writing {out.name}", total=1.0)
-            summary = write_log(result, out, channel=args.channel, truth=not args.no_truth,
-                                progress=lambda f: bar.update(log_task, completed=f))
-    else:
-        result = simulate(args.scenario, seconds, args.vibration, args.seed, rig)
-        summary = write_log(result, out, channel=args.channel, truth=not args.no_truth)
+    quiet = args.quiet or seconds <= _PROGRESS_SECONDS
+    with bar("simulating", total=1.0, quiet=quiet) as advance:
+        result = simulate(args.scenario, seconds, args.vibration, args.seed, rig, progress=fraction_callback(advance))
+    with bar(f"writing {out.name}", total=1.0, quiet=quiet) as advance:
+        summary = write_log(result, out, channel=args.channel, truth=not args.no_truth,
+                            progress=fraction_callback(advance))
     if not args.quiet:
         corrupt = sum(summary.corrupted.values())
         extra = f", {corrupt} corrupted" if corrupt else ""

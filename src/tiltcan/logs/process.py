@@ -17,6 +17,9 @@ from tiltcan.logs.formats import FrameWriter, read_frames
 from tiltcan.pipeline import Pipeline
 
 
+PROGRESS_EVERY = 4096  # input frames between two progress reports
+
+
 @dataclass
 class ProcessReport:
     """What a run over a log did, for the closing summary."""
@@ -57,18 +60,29 @@ def process_log(
     source: Path | str,
     target: Path | str,
     settings: Settings,
+    progress: Callable[[int], None] | None = None,
 ) -> ProcessReport:
-    """Run the pipeline over the log ``source`` and write its outputs to ``target``."""
+    """Run the pipeline over the log ``source`` and write its outputs to ``target``.
+
+    ``progress`` (a progress bar's advance) is called with a number of input frames
+    every few thousand frames.
+    """
     pipeline = Pipeline(settings)
     report = ProcessReport()
     frames = read_frames(source)
     channel: list[object] = []
+    count = [0]
 
     def seen(msg: can.Message) -> None:
         if report.first_time is None:
             report.first_time = msg.timestamp
             channel.append(msg.channel)
         report.last_time = msg.timestamp
+        if progress is not None:
+            count[0] += 1
+            if count[0] == PROGRESS_EVERY:
+                progress(count[0])
+                count[0] = 0
 
     with FrameWriter(target) as writer:
         for out in run_frames(pipeline, frames, seen):
