@@ -1,0 +1,214 @@
+"""How the monitor shows a :class:`~tiltcan.monitor.stats.Snapshot`: a rich view, or one plain line.
+
+No state and no I/O here: every function maps a snapshot (plus what the loop knows of
+the bus, and in the demo the simulated truth) to a renderable or a string.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from rich.columns import Columns
+from rich.console import Group, RenderableType
+from rich.panel import Panel
+from rich.table import Table
+from rich.text import Text
+
+from tiltcan.monitor.stats import MessageRow, SignalRow, Snapshot
+
+BLOCKS = "\u2581\u2582\u2583\u2584\u2585\u2586\u2587\u2588"
+STATUS_STYLE = {"OK": "bold green", "DEGRADED": "bold yellow", "INVALID": "bold red", "INIT": "bold cyan"}
+CYCLE_WARN = 0.05   # measured cycle off its GenMsgCycleTime by more than this: yellow
+CYCLE_BAD = 0.20    # ... by more than this: red
+
+
+@dataclass(frozen=True)
+class BusLine:
+    """What the loop knows about the bus itself."""
+
+    name: str                 # interface:channel
+    up: bool = True
+    fault: str = ""           # the last fault while down
+    down_s: float | None = None
+    recording: str = ""       # --record FILE
+
+
+@dataclass(frozen=True)
+class Truth:
+    """The demo's simulated truth at TiltAngle's latest timestamp."""
+
+    angle: float
+    error: float
+
+
+def sparkline(values: tuple[float, ...] | list[float], width: int = 48) -> tuple[str, float, float]:
+    """Block characters for the last ``width`` buckets (mean per bucket; SNA as a space), min, max."""
+    finite = [v for v in values if not math.isnan(v)]
+    if not finite:
+        return " " * min(width, len(values)), math.nan, math.nan
+    lo, hi = min(finite), max(finite)
+    n = len(values)
+    buckets = min(width, n)
+    out = []
+    for b in range(buckets):
+        chunk = [v for v in values[b * n // buckets:(b + 1) * n // buckets] if not math.isnan(v)]
+        if not chunk:
+            out.append(" ")
+            continue
+        x = sum(chunk) / len(chunk)
+        level = 0 if hi == lo else round((x - lo) / (hi - lo) * (len(BLOCKS) - 1))
+        out.append(BLOCKS[level])
+    return "".join(out), lo, hi
+
+
+def tiltcan_state(snap: Snapshot) -> tuple[str, str]:
+    """(text, style) saying whether tiltcan is on this bus."""
+    if snap.tiltcan_present:
+        return "tiltcan is running (its frames are on the bus)", "green"
+    if snap.tiltcan_age_s is None:
+        return "tiltcan is not running on this bus: none of its frames seen", "bold yellow"
+    return f"tiltcan is not running on this bus: no frame of it for {snap.tiltcan_age_s:.1f} s", "bold red"
+
+
+def _bus_state(bus: BusLine) -> tuple[str, str]:
+    if bus.up:
+        return f"bus {bus.name} up", "green"
+    down = f" for {bus.down_s:.1f} s" if bus.down_s is not None else ""
+    return f"bus {bus.name} DOWN{down} ({bus.fault or 'reopening'}); retrying", "bold red"
+
+
+def _cycle_style(row: MessageRow) -> str:
+    d = row.deviation
+    if d is None:
+        return ""
+    return "red" if abs(d) > CYCLE_BAD else "yellow" if abs(d) > CYCLE_WARN else "green"
+
+
+def _ms(x: float | None, digits: int = 2) -> str:
+    return "-" if x is None else f"{x:.{digits}f}"
+
+
+def messages_table(snap: Snapshot) -> Table:
+    t = Table(title="messages: measured cycle vs GenMsgCycleTime, E2E", title_justify="left", expand=False)
+    for col, just in (("ID", "right"), ("message", "left"), ("frames", "right"), ("cycle ms", "right"),
+                      ("DBC ms", "right"), ("dev", "right"), ("max gap ms", "right"), ("rate Hz", "right"),
+                      ("CRC err", "right"), ("lost", "right"), ("repeat", "right"), ("age s", "right")):
+        t.add_column(col, justify=just, no_wrap=True)
+    for m in snap.messages:
+        if m.frames == 0:
+            t.add_row(f"{m.frame_id:03X}", m.name, "0", Text("not seen", style="dim"), _ms(m.expected_ms, 0),
+                      "", "", "", "", "", "", "", style="dim")
+            continue
+        dev = m.deviation
+        age_style = "red" if m.age_s is not None and m.expected_ms and m.age_s * 1000 > 10 * m.expected_ms else ""
+        t.add_row(
+            f"{m.frame_id:03X}", m.name, str(m.frames),
+            Text(_ms(m.period_ms), style=_cycle_style(m)), _ms(m.expected_ms, 0),
+            Text("" if dev is None else f"{100 * dev:+.1f}%", style=_cycle_style(m)),
+            _ms(m.max_gap_ms, 1), _ms(m.rate_hz, 1),
+            Text(str(m.crc_errors), style="bold red" if m.crc_errors else ""),
+            Text(str(m.lost), style="bold red" if m.lost else ""),
+            Text(str(m.repeated + m.invalid_counter), style="bold red" if m.repeated + m.invalid_counter else ""),
+            Text(_ms(m.age_s, 1), style=age_style),
+        )
+    return t
+
+
+def _value_text(row: SignalRow) -> Text:
+    style = ""
+    if row.kind == "flag" and row.value:
+        style = "bold red"
+    elif row.kind == "enum":
+        style = STATUS_STYLE.get(row.text, "")
+    elif row.text == "SNA":
+        style = "yellow"
+    return Text(f"{row.text} {row.unit}".rstrip(), style=style)
+
+
+def signals_table(title: str, rows: tuple[SignalRow, ...]) -> Table:
+    """One group's signals; counters get their rate of change, highlighted when it is not zero."""
+    t = Table(title=title, title_justify="left")
+    t.add_column("signal", no_wrap=True)
+    t.add_column("value", justify="right", no_wrap=True)
+    if any(r.kind == "counter" for r in rows):
+        t.add_column("change/s", justify="right", no_wrap=True)
+        for r in rows:
+            rate = "" if r.rate_per_s is None else f"{r.rate_per_s:+.1f}"
+            t.add_row(r.name, _value_text(r), Text(rate, style="bold red on default" if r.rate_per_s else "dim"))
+    else:
+        for r in rows:
+            t.add_row(r.name, _value_text(r))
+    return t
+
+
+def estimate_panel(snap: Snapshot, truth: Truth | None = None, width: int = 48) -> Panel:
+    rows = {r.name: r for r in snap.signals.get("TiltEstimate", ())}
+    lines: list[RenderableType] = []
+    head = Text()
+    for name in ("TiltAngle", "TiltRate", "TiltStatus"):
+        r = rows.get(name)
+        if r is not None:
+            head.append(f"{name} ", style="bold")
+            head.append_text(_value_text(r))
+            head.append("   ")
+    lines.append(head)
+    if truth is not None:
+        lines.append(Text(f"simulated truth {truth.angle:+.3f} deg   error {truth.error:+.3f} deg",
+                          style="cyan"))
+    for name in ("TiltAngle", "TiltRate"):
+        t, v = snap.history.get(name, ((), ()))
+        if not v:
+            continue
+        spark, lo, hi = sparkline(v, width)
+        span = t[-1] - t[0] if len(t) > 1 else 0.0
+        line = Text(f"{name:<9} ")
+        line.append(spark, style="magenta")
+        line.append(f"  last {span:.0f} s, {lo:+.2f} .. {hi:+.2f}" if not math.isnan(lo) else "  SNA")
+        lines.append(line)
+    if len(lines) == 1 and not head.plain:
+        lines = [Text("no TiltEstimate frame yet", style="dim")]
+    return Panel(Group(*lines), title="TiltEstimate", title_align="left")
+
+
+def render(snap: Snapshot, bus: BusLine, truth: Truth | None = None) -> RenderableType:
+    head = Text(f"tiltcan monitor  {bus.name}  {snap.elapsed_s:5.1f} s  {snap.frames} frames"
+                f"  ({snap.unknown_frames} not in the DBC, {snap.error_frames} error frames)", style="bold")
+    if bus.recording:
+        head.append(f"  recording -> {bus.recording}", style="cyan")
+    state, style = tiltcan_state(snap)
+    bus_text, bus_style = _bus_state(bus)
+    status = Text(bus_text, style=bus_style)
+    status.append("   ")
+    status.append(state, style=style)
+    groups = [signals_table(g, rows) for g, rows in snap.signals.items() if g != "TiltEstimate"]
+    return Group(head, status, Columns([estimate_panel(snap, truth)] + groups[:1]), messages_table(snap),
+                 Columns(groups[1:]))
+
+
+def plain_line(snap: Snapshot, bus: BusLine, truth: Truth | None = None) -> str:
+    """One line per second for pipes and the journal."""
+    parts = [f"t={snap.elapsed_s:.1f}s", f"frames={snap.frames}"]
+    if not bus.up:
+        parts.append(f"bus=DOWN({bus.fault or 'reopening'})")
+    parts.append("tiltcan=" + ("running" if snap.tiltcan_present else "absent"))
+    rows = {r.name: r for g in ("TiltEstimate",) for r in snap.signals.get(g, ())}
+    for m in snap.messages:
+        if m.name == "TiltEstimate" and m.frames:
+            dev = "" if m.deviation is None else f"({100 * m.deviation:+.1f}%)"
+            parts.append(f"TiltEstimate={_ms(m.period_ms)}ms{dev}")
+    for name in ("TiltStatus", "TiltAngle", "TiltRate"):
+        if name in rows and rows[name].value is not None:
+            parts.append(f"{name}={rows[name].text}")
+    if truth is not None:
+        parts.append(f"truth={truth.angle:+.3f} err={truth.error:+.3f}")
+    parts.append(f"crc_err={sum(m.crc_errors for m in snap.messages)}")
+    parts.append(f"lost={sum(m.lost for m in snap.messages)}")
+    rising = [f"{r.name}+{r.rate_per_s:.1f}/s" for rows_ in snap.signals.values() for r in rows_
+              if r.kind == "counter" and r.rate_per_s]
+    if rising:
+        parts.append("rising: " + ",".join(rising))
+    inputs = [f"{m.name}={m.rate_hz:.0f}Hz" for m in snap.messages
+              if m.group == "inputs" and m.frames and m.rate_hz and (m.age_s or 0) < 1.0]
+    parts.append("inputs: " + (" ".join(inputs) if inputs else "none"))
+    return " ".join(parts)
