@@ -1,0 +1,186 @@
+"""Figures of an evaluation, in the style of the paper's Figs. 7-14 (matplotlib, the ``plot`` extra).
+
+* ``estimator-<signal>.png``: the estimate against the reference (truth or PotAngle)
+  above, its error against time below; the scored span only (after the settling time);
+* ``errors.png``: RMS and max |error| per estimator, as bars with their values;
+* ``error-vs-frequency.png`` (sweeps, e.g. the chirp): the RMS error over each cycle of
+  the reference against that cycle's frequency (1 / the time between two upward
+  crossings of its mean), so it needs no knowledge of how the sweep was made.
+
+Each figure is written as PNG (and SVG with ``svg=True``). Matplotlib runs headless (Agg).
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import TYPE_CHECKING, Sequence
+
+import numpy as np
+
+from tiltcan.errors import TiltcanError
+from tiltcan.evaluation import Score, Series
+
+if TYPE_CHECKING:
+    from tiltcan.evalsource import Evaluated
+
+FONT = {"font.size": 12, "axes.titlesize": 14, "axes.labelsize": 13, "legend.fontsize": 11,
+        "xtick.labelsize": 11, "ytick.labelsize": 11}
+COLOURS = {"TiltAngle": "#d62728", "TiltAccel": "#7f7f7f", "TiltPendulum": "#1f77b4", "TiltAlg1": "#ff7f0e",
+           "TiltAlg2": "#2ca02c", "TiltAlg3": "#9467bd", "TiltKalman": "#8c564b"}
+STYLES = {"TiltAngle": "--", "TiltAlg3": ":"}  # they often coincide with TiltKalman, TiltAlg2
+DPI = 120
+MIN_SWEEP_CYCLES = 8     # a reference with fewer cycles is not a sweep
+MIN_SWEEP_RATIO = 2.0    # ... nor one whose cycle frequencies span less than this ratio
+
+
+def _pyplot():
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError as exc:
+        raise TiltcanError("figures need matplotlib: pip install 'tiltcan[plot]'") from exc
+    plt.rcParams.update(FONT)
+    return plt
+
+
+def _save(fig, path: Path, svg: bool) -> list[Path]:
+    paths = [path.with_suffix(".png")]
+    fig.savefig(paths[0], dpi=DPI)
+    if svg:
+        paths.append(path.with_suffix(".svg"))
+        fig.savefig(paths[1])
+    return paths
+
+
+def _span(s: Series, reference: Series, settle_s: float) -> np.ndarray:
+    return (s.t >= reference.t[0] + settle_s) & (s.t <= reference.t[-1])
+
+
+def estimator_figure(plt, name: str, s: Series, reference: Series, ref_label: str, score: Score | None,
+                     settle_s: float, title: str):
+    """Angle vs reference (top) and error vs time (bottom) of one signal."""
+    keep = _span(s, reference, settle_s)
+    t, v = s.t[keep], s.value[keep]
+    ref_keep = (reference.t >= reference.t[0] + settle_s)
+    err = v - np.interp(t, reference.t, reference.value)
+    t0 = reference.t[0]
+    fig, (top, bottom) = plt.subplots(2, 1, figsize=(11, 7), sharex=True, height_ratios=(3, 2))
+    colour = COLOURS.get(name, "#1f77b4")
+    top.plot(reference.t[ref_keep] - t0, reference.value[ref_keep], color="black", lw=2.2, label=ref_label)
+    top.plot(t - t0, v, color=colour, lw=1.1, label=name)
+    top.set_ylabel("tilt angle, deg")
+    top.legend(loc="best")
+    top.grid(True, alpha=0.3)
+    stats = f"RMS {score.rms:.3f} deg, max {score.max_abs:.3f} deg" if score and score.samples else "no values"
+    top.set_title(f"{name}: {title} ({stats})")
+    bottom.plot(t - t0, err, color=colour, lw=1.0)
+    bottom.axhline(0.0, color="black", lw=0.8)
+    bottom.set_ylabel("error, deg")
+    bottom.set_xlabel("time, s")
+    bottom.grid(True, alpha=0.3)
+    finite = err[np.isfinite(err)]
+    if finite.size:
+        lim = max(0.5, float(np.percentile(np.abs(finite), 99.5)) * 1.3)
+        bottom.set_ylim(-lim, lim)
+    fig.tight_layout()
+    return fig
+
+
+def errors_figure(plt, scores: Sequence[Score], title: str):
+    """RMS and max |error| per estimator, grouped bars labelled with their values."""
+    shown = [s for s in scores if s.samples]
+    x = np.arange(len(shown))
+    fig, ax = plt.subplots(figsize=(11, 6))
+    w = 0.38
+    rms = ax.bar(x - w / 2, [s.rms for s in shown], w, label="RMS error", color="#1f77b4")
+    mx = ax.bar(x + w / 2, [s.max_abs for s in shown], w, label="max |error|", color="#ff7f0e")
+    for bars in (rms, mx):
+        ax.bar_label(bars, fmt="%.2f", padding=2, fontsize=10)
+    ax.set_xticks(x, [s.signal for s in shown], rotation=15)
+    ax.set_ylabel("error, deg")
+    ax.set_yscale("log")
+    ax.set_ylim(min([s.rms for s in shown] + [1.0]) / 3, max([s.max_abs for s in shown] + [1.0]) * 3)
+    ax.set_title(f"error per estimator: {title}")
+    ax.legend(loc="upper right")
+    ax.grid(True, axis="y", alpha=0.3, which="both")
+    fig.tight_layout()
+    return fig
+
+
+def cycles(reference: Series, start: float) -> tuple[np.ndarray, np.ndarray]:
+    """Upward crossings of the reference's mean after ``start``: (crossing times, frequency of each cycle)."""
+    keep = reference.t >= start
+    t, v = reference.t[keep], reference.value[keep]
+    if t.size < 3:
+        return np.zeros(0), np.zeros(0)
+    x = v - np.mean(v)
+    up = np.nonzero((x[:-1] < 0) & (x[1:] >= 0))[0]
+    # linear interpolation between the two samples around each crossing
+    tc = t[up] - x[up] * (t[up + 1] - t[up]) / (x[up + 1] - x[up])
+    if tc.size < 2:
+        return tc, np.zeros(0)
+    return tc, 1.0 / np.diff(tc)
+
+
+def is_sweep(reference: Series, settle_s: float) -> bool:
+    _, f = cycles(reference, reference.t[0] + settle_s)
+    return f.size >= MIN_SWEEP_CYCLES and f.max() / f.min() >= MIN_SWEEP_RATIO
+
+
+def sweep_errors(s: Series, reference: Series, crossings: np.ndarray) -> np.ndarray:
+    """RMS error of ``s`` over each cycle between consecutive ``crossings`` (nan where no values)."""
+    out = np.full(max(0, crossings.size - 1), math.nan)
+    ok = np.isfinite(s.value)
+    for i in range(out.size):
+        sel = ok & (s.t >= crossings[i]) & (s.t < crossings[i + 1])
+        if np.any(sel):
+            err = s.value[sel] - np.interp(s.t[sel], reference.t, reference.value)
+            out[i] = float(np.sqrt(np.mean(err**2)))
+    return out
+
+
+def sweep_figure(plt, series: dict[str, Series], reference: Series, names: Sequence[str], settle_s: float,
+                 title: str):
+    tc, f = cycles(reference, reference.t[0] + settle_s)
+    fig, ax = plt.subplots(figsize=(11, 6))
+    for name in names:
+        e = sweep_errors(series[name], reference, tc)
+        ax.plot(f, e, marker="o", ms=4, lw=1.4, color=COLOURS.get(name), ls=STYLES.get(name, "-"), label=name)
+    ax.set_xlabel("frequency of the reference's cycle, Hz")
+    ax.set_ylabel("RMS error over the cycle, deg")
+    ax.set_yscale("log")
+    ax.set_title(f"error against frequency: {title}")
+    ax.grid(True, alpha=0.3, which="both")
+    ax.legend(loc="best", ncols=2)
+    fig.tight_layout()
+    return fig
+
+
+def evaluation_figures(ev: "Evaluated", scores: Sequence[Score], out_dir: Path, *, svg: bool = False,
+                       settle_s: float = 1.0, title: str = "") -> list[Path]:
+    """Every figure of one evaluation into ``out_dir`` (created); returns the files written."""
+    plt = _pyplot()
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise TiltcanError(f"--plot {out_dir}: cannot create the folder: {exc.strerror or exc}") from exc
+    ref_label = "PotAngle" if "PotAngle" in ev.reference_name else "true tilt"
+    by_name = {s.signal: s for s in scores}
+    written: list[Path] = []
+    names = [s.signal for s in scores if s.samples]
+    for name in names:
+        fig = estimator_figure(plt, name, ev.series[name], ev.reference, ref_label, by_name.get(name), settle_s, title)
+        written += _save(fig, out_dir / f"estimator-{name}", svg)
+        plt.close(fig)
+    if names:
+        fig = errors_figure(plt, scores, title)
+        written += _save(fig, out_dir / "errors", svg)
+        plt.close(fig)
+    if names and is_sweep(ev.reference, settle_s):
+        fig = sweep_figure(plt, ev.series, ev.reference, names, settle_s, title)
+        written += _save(fig, out_dir / "error-vs-frequency", svg)
+        plt.close(fig)
+    return written
