@@ -1,5 +1,5 @@
 # tiltcan: two commands on a fresh machine.
-#   make demo   venv + install + a demo with no hardware and no root
+#   make demo   venv + install + the live demo (about 20 s) with no hardware and no root
 #   make test   venv + install with test extras + every test tier
 SHELL := /bin/bash
 PYTHON ?= python3
@@ -7,7 +7,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test test-unit bench venv clean
+.PHONY: demo test test-unit bench venv clean docs-figure
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -19,8 +19,18 @@ $(STAMP): $(BIN)/python pyproject.toml
 
 venv: $(STAMP)
 
+# The simulated rig played in real time on python-can's in-process virtual bus through
+# the real daemon loop, the monitor watching; logs, table, figures in tiltcan-demo/.
 demo: $(STAMP)
-	$(BIN)/tiltcan demo
+	$(BIN)/tiltcan demo --live
+
+# The demo's figure shown by README.md and docs/: the offline demo (deterministic, seed 1).
+DOCS_FIGURE_DIR := .docs-figure
+docs-figure: $(STAMP)
+	$(BIN)/tiltcan demo --seed 1 --seconds 20 -o $(DOCS_FIGURE_DIR) > /dev/null
+	cp $(DOCS_FIGURE_DIR)/demo.png docs/demo.png
+	cp $(DOCS_FIGURE_DIR)/figures/errors.png docs/demo-errors.png
+	rm -rf $(DOCS_FIGURE_DIR)
 
 # pytest exits 5 when it collected nothing: that is a failure here too.
 test: $(STAMP)
@@ -34,4 +44,4 @@ bench: $(STAMP)
 	@set -e; for b in benchmarks/bench_*.py; do echo "== $$b"; $(BIN)/python $$b; done
 
 clean:
-	rm -rf $(VENV) build dist .pytest_cache
+	rm -rf $(VENV) build dist .pytest_cache tiltcan-demo $(DOCS_FIGURE_DIR)

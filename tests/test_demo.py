@@ -21,3 +21,30 @@ def test_demo_simulates_processes_and_beats_the_raw_pendulum(tmp_path, capsys):
     rms = {s.signal: s.rms for s in score(series, load_truth(out / "sim.log.truth.npz"))}
     assert bad == 0
     assert rms["TiltAngle"] < rms["TiltPendulum"] / 4 < rms["TiltAccel"] / 20
+
+
+def test_live_demo_runs_the_daemon_and_monitor_headless_and_leaves_everything(tmp_path, capsys):
+    """`make demo`'s run, headless (no TTY, as in CI): real time through the real daemon loop."""
+    import json
+
+    out = tmp_path / "live"
+    assert main(["demo", "--live", "--seconds", "4", "-o", str(out)]) == 0
+    shown = capsys.readouterr().out
+    assert "2. live" in shown and "tiltcan=running" in shown  # the monitor's plain lines, one a second
+    assert "\x1b[" not in shown
+    for name in ("sim.log", "sim.log.truth.npz", "bus.log", "tiltcan.log", "daemon.log", "evaluation.txt",
+                 "evaluation.json", "commands.txt", "demo.png", "figures/errors.png",
+                 "figures/estimator-TiltAngle.png"):
+        assert (out / name).stat().st_size > 0, name
+    commands = (out / "commands.txt").read_text()
+    assert "canplayer -I" in commands and "-m cantools decode" in commands
+    # the live outputs, scored independently of the demo's own table, beat the raw pendulum
+    series, bad = decode_outputs(read_frames(out / "tiltcan.log"))
+    rms = {s.signal: s.rms for s in score(series, load_truth(out / "sim.log.truth.npz"))}
+    assert bad == 0
+    assert rms["TiltAngle"] < rms["TiltPendulum"] / 2
+    assert json.loads((out / "evaluation.json").read_text())["scores"][0]["signal"] == "TiltAngle"
+    # inputs and outputs in one bus log, in the simulated time base (starts at >= 0)
+    ids = {m.arbitration_id for m in read_frames(out / "bus.log")}
+    assert {0x100, 0x101, 0x102, 0x200, 0x220} <= ids
+    assert min(m.timestamp for m in read_frames(out / "tiltcan.log")) >= 0.0

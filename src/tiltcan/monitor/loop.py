@@ -84,11 +84,12 @@ class Monitor:
         bus = self.bus_line(now)
         return render(snap, bus, truth) if self.live else plain_line(snap, bus, truth)
 
-    def run(self) -> int:
-        """Open the bus (BusError if it cannot be opened at all) and monitor it."""
+    def run(self, opened: bool = False) -> int:
+        """Open the bus (BusError if it cannot be opened at all; ``opened``: already done) and monitor it."""
         from tiltcan.logs import FrameWriter
 
-        self.bus.open()
+        if not opened:
+            self.bus.open()
         writer = FrameWriter(self.record, channel=self.settings.channel) if self.record else None
         clock = self.clock
         start = clock.monotonic()
