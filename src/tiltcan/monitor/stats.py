@@ -27,7 +27,7 @@ from cantools.database import Message, Signal
 
 from tiltcan.errors import FrameError
 from tiltcan.wire import Codec, contract
-from tiltcan.wire.e2e import CounterTracker, CounterVerdict
+from tiltcan.wire.e2e import CounterTracker, CounterVerdict, crc_ok
 
 OUTPUT_SENDER = "TILTCAN"
 GROUPS = ("TiltEstimate", "TiltAlgorithms", "TiltDiag", "TiltParams", "inputs", "other")
@@ -137,6 +137,9 @@ class _Message:
     last_rx: float | None = None
     values: dict[str, float] = field(default_factory=dict)
     counter_history: dict[str, deque] = field(default_factory=dict)
+    protected: bool = False   # carries E2E (CRC + alive counter)
+    eager: bool = False       # decode every frame (counters' rates, the sparkline), else only the latest
+    pending: can.Message | None = None
 
 
 class BusStats:
@@ -151,9 +154,11 @@ class BusStats:
         self._by_id: dict[int, _Message] = {}
         for m in sorted(self.codec.db.messages, key=lambda m: m.frame_id):
             cycle = m.cycle_time
+            kinds = {s.name: signal_kind(m, s) for s in m.signals}
             self._by_id[m.frame_id] = _Message(
-                m, group_of(m), {s.name: signal_kind(m, s) for s in m.signals},
-                cycle / 1000.0 if cycle else None,
+                m, group_of(m), kinds, cycle / 1000.0 if cycle else None,
+                protected="e2e" in kinds.values(),
+                eager="counter" in kinds.values() or any(n in HISTORY_SIGNALS for n in kinds),
             )
         self.history: dict[str, deque] = {n: deque() for n in HISTORY_SIGNALS}
         self.frames = 0
@@ -184,23 +189,34 @@ class BusStats:
         state.stamps.append(t)
         while state.stamps and state.stamps[0] < t - self.window_s:
             state.stamps.popleft()
-        try:
-            decoded = self.codec.decode(msg, check_values=False)
-        except FrameError:
+        data = msg.data
+        if len(data) != state.message.length:
             state.undecodable += 1
             return
-        if decoded.crc_ok is False:
-            state.crc_errors += 1
-            return
-        if decoded.counter is not None:
+        if state.protected:
+            if not crc_ok(msg.arbitration_id, data):
+                state.crc_errors += 1
+                return
             frames_elapsed = elapsed / state.expected_s if elapsed is not None and state.expected_s else None
-            verdict = state.tracker.update(decoded.counter, frames_elapsed)
+            verdict = state.tracker.update(data[1] & 0x0F, frames_elapsed)
             if verdict.verdict is CounterVerdict.JUMP:
                 state.lost += verdict.lost
             elif verdict.verdict is CounterVerdict.REPEATED:
                 state.repeated += 1
             elif verdict.verdict is CounterVerdict.INVALID:
                 state.invalid_counter += 1
+        if state.eager:
+            self._decode(state, msg)
+        else:
+            state.pending = msg  # decoded when a snapshot needs its values
+
+    def _decode(self, state: _Message, msg: can.Message) -> None:
+        try:
+            decoded = self.codec.decode(msg, check_values=False, verify_e2e=False)
+        except FrameError:
+            state.undecodable += 1
+            return
+        t = msg.timestamp
         state.values.update(decoded.values)
         for name, value in decoded.values.items():
             kind = state.kinds.get(name)
@@ -217,6 +233,10 @@ class BusStats:
 
     # -- the snapshot ---------------------------------------------------------------
     def snapshot(self, now: float) -> Snapshot:
+        for state in self._by_id.values():
+            if state.pending is not None:
+                msg, state.pending = state.pending, None
+                self._decode(state, msg)
         rows = tuple(self._row(s, now) for s in self._by_id.values())
         signals: dict[str, list[SignalRow]] = {g: [] for g in GROUPS}
         for s in self._by_id.values():

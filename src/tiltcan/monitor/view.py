@@ -9,10 +9,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from rich.columns import Columns
-from rich.console import Group, RenderableType
-from rich.panel import Panel
-from rich.table import Table
+from rich.console import RenderableType
 from rich.text import Text
 
 from tiltcan.monitor.stats import MessageRow, SignalRow, Snapshot
@@ -89,30 +86,42 @@ def _ms(x: float | None, digits: int = 2) -> str:
     return "-" if x is None else f"{x:.{digits}f}"
 
 
-def messages_table(snap: Snapshot) -> Table:
-    t = Table(title="messages: measured cycle vs GenMsgCycleTime, E2E", title_justify="left", expand=False)
-    for col, just in (("ID", "right"), ("message", "left"), ("frames", "right"), ("cycle ms", "right"),
-                      ("DBC ms", "right"), ("dev", "right"), ("max gap ms", "right"), ("rate Hz", "right"),
-                      ("CRC err", "right"), ("lost", "right"), ("repeat", "right"), ("age s", "right")):
-        t.add_column(col, justify=just, no_wrap=True)
+# Columns of the messages block: (title, width); pre-formatted lines render ~20x faster
+# than rich Tables (133 -> ~6 ms a frame here), which matters on a gateway's CPU.
+MESSAGE_COLUMNS = (("ID", 4), ("message", 16), ("frames", 7), ("cycle ms", 9), ("DBC ms", 6), ("dev", 7),
+                   ("max gap ms", 10), ("rate Hz", 8), ("CRC err", 7), ("lost", 6), ("repeat", 6), ("age s", 6))
+
+
+def _cells(values: list[tuple[str, str]]) -> Text:
+    """One row: (text, style) per column, right-aligned to the column widths (the name left)."""
+    line = Text()
+    for i, ((text, style), (_, width)) in enumerate(zip(values, MESSAGE_COLUMNS)):
+        cell = text.ljust(width) if i == 1 else text.rjust(width)
+        line.append(cell[:width] if i == 1 else cell, style=style)
+        line.append(" ")
+    return line
+
+
+def message_lines(snap: Snapshot) -> list[Text]:
+    lines = [Text("messages: measured cycle vs GenMsgCycleTime, E2E", style="bold underline"),
+             _cells([(title, "bold") for title, _ in MESSAGE_COLUMNS])]
     for m in snap.messages:
         if m.frames == 0:
-            t.add_row(f"{m.frame_id:03X}", m.name, "0", Text("not seen", style="dim"), _ms(m.expected_ms, 0),
-                      "", "", "", "", "", "", "", style="dim")
+            lines.append(_cells([(f"{m.frame_id:03X}", "dim"), (m.name, "dim"), ("0", "dim"), ("not seen", "dim"),
+                                 (_ms(m.expected_ms, 0), "dim")] + [("", "")] * 7))
             continue
         dev = m.deviation
-        age_style = "red" if m.age_s is not None and m.expected_ms and m.age_s * 1000 > 10 * m.expected_ms else ""
-        t.add_row(
-            f"{m.frame_id:03X}", m.name, str(m.frames),
-            Text(_ms(m.period_ms), style=_cycle_style(m)), _ms(m.expected_ms, 0),
-            Text("" if dev is None else f"{100 * dev:+.1f}%", style=_cycle_style(m)),
-            _ms(m.max_gap_ms, 1), _ms(m.rate_hz, 1),
-            Text(str(m.crc_errors), style="bold red" if m.crc_errors else ""),
-            Text(str(m.lost), style="bold red" if m.lost else ""),
-            Text(str(m.repeated + m.invalid_counter), style="bold red" if m.repeated + m.invalid_counter else ""),
-            Text(_ms(m.age_s, 1), style=age_style),
-        )
-    return t
+        cyc = _cycle_style(m)
+        late = m.age_s is not None and m.expected_ms and m.age_s * 1000 > 10 * m.expected_ms
+        rep = m.repeated + m.invalid_counter
+        lines.append(_cells([
+            (f"{m.frame_id:03X}", ""), (m.name, ""), (str(m.frames), ""), (_ms(m.period_ms), cyc),
+            (_ms(m.expected_ms, 0), ""), ("" if dev is None else f"{100 * dev:+.1f}%", cyc),
+            (_ms(m.max_gap_ms, 1), ""), (_ms(m.rate_hz, 1), ""),
+            (str(m.crc_errors), "bold red" if m.crc_errors else ""), (str(m.lost), "bold red" if m.lost else ""),
+            (str(rep), "bold red" if rep else ""), (_ms(m.age_s, 1), "red" if late else ""),
+        ]))
+    return lines
 
 
 def _value_text(row: SignalRow) -> Text:
@@ -126,25 +135,25 @@ def _value_text(row: SignalRow) -> Text:
     return Text(f"{row.text} {row.unit}".rstrip(), style=style)
 
 
-def signals_table(title: str, rows: tuple[SignalRow, ...]) -> Table:
+def signal_lines(title: str, rows: tuple[SignalRow, ...]) -> list[Text]:
     """One group's signals; counters get their rate of change, highlighted when it is not zero."""
-    t = Table(title=title, title_justify="left")
-    t.add_column("signal", no_wrap=True)
-    t.add_column("value", justify="right", no_wrap=True)
-    if any(r.kind == "counter" for r in rows):
-        t.add_column("change/s", justify="right", no_wrap=True)
-        for r in rows:
-            rate = "" if r.rate_per_s is None else f"{r.rate_per_s:+.1f}"
-            t.add_row(r.name, _value_text(r), Text(rate, style="bold red on default" if r.rate_per_s else "dim"))
-    else:
-        for r in rows:
-            t.add_row(r.name, _value_text(r))
-    return t
+    name_w = max(len(r.name) for r in rows)
+    value_w = max(len(_value_text(r).plain) for r in rows)
+    counters = any(r.kind == "counter" for r in rows)
+    lines = [Text(title, style="bold underline")]
+    for r in rows:
+        line = Text(r.name.ljust(name_w + 1))
+        value = _value_text(r)
+        line.append(value.plain.rjust(value_w), style=value.style)
+        if counters and r.kind == "counter":
+            rate = "" if r.rate_per_s is None else f"{r.rate_per_s:+.1f}/s"
+            line.append(f" {rate:>10}", style="bold red" if r.rate_per_s else "dim")
+        lines.append(line)
+    return lines
 
 
-def estimate_panel(snap: Snapshot, truth: Truth | None = None, width: int = 48) -> Panel:
+def estimate_lines(snap: Snapshot, truth: Truth | None = None, width: int = 48) -> list[Text]:
     rows = {r.name: r for r in snap.signals.get("TiltEstimate", ())}
-    lines: list[RenderableType] = []
     head = Text()
     for name in ("TiltAngle", "TiltRate", "TiltStatus"):
         r = rows.get(name)
@@ -152,23 +161,35 @@ def estimate_panel(snap: Snapshot, truth: Truth | None = None, width: int = 48) 
             head.append(f"{name} ", style="bold")
             head.append_text(_value_text(r))
             head.append("   ")
-    lines.append(head)
+    lines = [Text("TiltEstimate", style="bold underline"), head]
     if truth is not None:
-        lines.append(Text(f"simulated truth {truth.angle:+.3f} deg   error {truth.error:+.3f} deg",
-                          style="cyan"))
+        lines.append(Text(f"simulated truth {truth.angle:+.3f} deg   error {truth.error:+.3f} deg", style="cyan"))
     for name in ("TiltAngle", "TiltRate"):
         t, v = snap.history.get(name, ((), ()))
         if not v:
             continue
         spark, lo, hi = sparkline(v, width)
         span = t[-1] - t[0] if len(t) > 1 else 0.0
-        line = Text(f"{name:<9} ")
-        line.append(spark, style="magenta")
+        line = Text(f"{name:<10}")
+        line.append(spark.ljust(width), style="magenta")
         line.append(f"  last {span:.0f} s, {lo:+.2f} .. {hi:+.2f}" if not math.isnan(lo) else "  SNA")
         lines.append(line)
-    if len(lines) == 1 and not head.plain:
-        lines = [Text("no TiltEstimate frame yet", style="dim")]
-    return Panel(Group(*lines), title="TiltEstimate", title_align="left")
+    return lines
+
+
+def side_by_side(blocks: list[list[Text]], gap: int = 3) -> list[Text]:
+    """Blocks of lines next to each other, each padded to its widest line."""
+    widths = [max((len(line.plain) for line in b), default=0) for b in blocks]
+    out = []
+    for i in range(max((len(b) for b in blocks), default=0)):
+        line = Text()
+        for b, w in zip(blocks, widths):
+            cell = b[i].copy() if i < len(b) else Text()
+            cell.pad_right(w - len(cell.plain))
+            line.append_text(cell)
+            line.append(" " * gap)
+        out.append(line)
+    return out
 
 
 def render(snap: Snapshot, bus: BusLine, truth: Truth | None = None) -> RenderableType:
@@ -181,9 +202,12 @@ def render(snap: Snapshot, bus: BusLine, truth: Truth | None = None) -> Renderab
     status = Text(bus_text, style=bus_style)
     status.append("   ")
     status.append(state, style=style)
-    groups = [signals_table(g, rows) for g, rows in snap.signals.items() if g != "TiltEstimate"]
-    return Group(head, status, Columns([estimate_panel(snap, truth)] + groups[:1]), messages_table(snap),
-                 Columns(groups[1:]))
+    groups = {g: signal_lines(g, rows) for g, rows in snap.signals.items() if g != "TiltEstimate"}
+    left = groups.pop("TiltAlgorithms", []) + [Text()] + groups.pop("TiltParams", [])
+    blocks = [left] + [groups.pop(g) for g in list(groups)]
+    lines = [head, status, Text()] + estimate_lines(snap, truth) + [Text()] + message_lines(snap) + [Text()]
+    lines += side_by_side(blocks)
+    return Text("\n").join(lines)
 
 
 def plain_line(snap: Snapshot, bus: BusLine, truth: Truth | None = None) -> str:

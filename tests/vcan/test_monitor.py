@@ -1,0 +1,144 @@
+"""`tiltcan monitor` on real SocketCAN (issue 13, acceptance 2).
+
+In one guest run: `tiltcan run` and a canplayer replay are going; one monitor runs
+under tmux (a real terminal: its screen is captured with `tmux capture-pane`), another
+one piped (plain lines). The link goes down and up in the middle; the replay is played
+again afterwards. The monitor's cycle-time figure is checked against 10 ms and against
+an independent measurement of the same frames by candump in the same run.
+"""
+
+from __future__ import annotations
+
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from . import frames as fr
+from .scripts import COMMON
+
+pytestmark = [pytest.mark.vcan, pytest.mark.timeout(900)]
+
+TILTCAN = Path(sys.executable).parent / "tiltcan"
+EST = 0x200
+ROW = re.compile(r"\b200\s+TiltEstimate\s+(\d+)\s+([\d.]+)\s+10\s+([+-][\d.]+)%")
+
+SCRIPT = r"""
+set -e
+T="$RECDIR/tmux.sock"
+until_text() {  # until_text FILE PATTERN SECONDS: wait for PATTERN in FILE (refreshed by $REFRESH)
+  for _ in $(seq $(( $3 * 10 ))); do
+    eval "$REFRESH"
+    grep -q -- "$2" "$1" 2>/dev/null && return 0; sleep 0.1
+  done
+  echo "no '$2' in $1 within $3 s" >&2; tail -5 "$1" >&2; return 1
+}
+screen() { tmux -S "$T" capture-pane -p -t mon > "$1"; }
+start_daemon
+tmux -S "$T" new-session -d -s mon -x 200 -y 70 \
+  "$VBIN/tiltcan monitor --interface socketcan --channel $CAN --record $RECDIR/mon.log 2> $RECDIR/tty.err; sleep 600"
+"$VBIN/tiltcan" monitor --interface socketcan --channel "$CAN" > "$RECDIR/plain.txt" 2> "$RECDIR/plain.err" &
+MON=$!
+REFRESH='screen "$RECDIR/screen.txt"'
+until_text "$RECDIR/screen.txt" "tiltcan is running" 240
+REFRESH=':'
+until_text "$RECDIR/plain.txt" "tiltcan=running" 240
+rec
+mark play
+canplayer -I "$LOG" "$CAN=vcan0" &
+PLAY=$!
+until_text "$RECDIR/plain.txt" "TiltStatus=OK" 60
+sleep 3  # the monitor's 2 s window now holds only frames from the replay
+mark captured; screen "$JOB/screen-during.txt"
+wait $PLAY
+mark played
+rec_stop
+ip link set "$CAN" down; mark down
+sleep 2.5
+ip link set "$CAN" up; mark up
+canplayer -I "$LOG" "$CAN=vcan0" &
+PLAY=$!
+REFRESH='screen "$RECDIR/screen.txt"'
+until_text "$RECDIR/screen.txt" "TiltStatus OK" 60
+sleep 3
+screen "$JOB/screen-after.txt"
+wait $PLAY
+kill -INT $MON; set +e; wait $MON; echo "{\"rc\": $?}" > "$JOB/monitor-rc.json"; set -e
+tmux -S "$T" send-keys -t mon C-c; sleep 1; tmux -S "$T" kill-server || true
+sigterm_daemon
+cp "$RECDIR/plain.txt" "$RECDIR/plain.err" "$RECDIR/tty.err" "$JOB/"
+cp "$RECDIR/mon.log" "$JOB/" 2>/dev/null || true
+"""
+
+
+@pytest.fixture(scope="module")
+def monitored(can_env, shared):
+    sim = shared / "sim.log"
+    subprocess.run([str(TILTCAN), "simulate", "--scenario", "sine", "--seconds", "10", "--seed", "3",
+                    "--quiet", "-o", str(sim)], check=True)
+    log = shared / "replay.log"
+    fps = fr.thin_log(sim, log, {0x100: 4, 0x101: 8, 0x102: 16})  # ~410 frames/s, as test_daemon_live
+    assert fps <= 450, fps
+    job = can_env.run(COMMON + f'LOG="{log}"\n' + SCRIPT, timeout=800, name="monitor")
+    job.check()
+    return job
+
+
+def _events(job) -> dict[str, float]:
+    return {name: float(t) for name, t in (line.split() for line in job.text("events.txt").splitlines())}
+
+
+def _estimate_row(screen: str) -> tuple[int, float, float]:
+    m = ROW.search(screen)
+    assert m, "no TiltEstimate row on the screen:\n" + screen
+    return int(m.group(1)), float(m.group(2)), float(m.group(3))
+
+
+def test_screen_shows_cycle_within_5_percent_and_status_ok(monitored):
+    screen = monitored.text("screen-during.txt")
+    assert "tiltcan is running" in screen and "TiltStatus OK" in screen, screen
+    _, cycle_ms, dev = _estimate_row(screen)
+    assert abs(cycle_ms - 10.0) <= 0.5, f"monitor shows TiltEstimate every {cycle_ms} ms ({dev:+.1f} %)"
+    for name in ("TiltAlgorithmsA", "TiltDiagA", "TiltParamsC", "PendulumAngle", "DiagFramesLost",
+                 "SupervisionCost", "TiltKalman"):
+        assert name in screen, name
+
+
+def test_the_monitors_cycle_agrees_with_candump_in_the_same_run(monitored):
+    """The figure on screen is the mean period over the last 2 s: recompute it from candump's record."""
+    ev = _events(monitored)
+    ts = [f.t for f in fr.read_log(monitored.dir / "rec.log")
+          if f.can_id == EST and ev["captured"] - 2.0 <= f.t <= ev["captured"]]
+    assert len(ts) > 150, len(ts)
+    candump_ms = 1000 * (ts[-1] - ts[0]) / (len(ts) - 1)
+    _, cycle_ms, _ = _estimate_row(monitored.text("screen-during.txt"))
+    # the screen was drawn up to 0.25 s before the capture: the windows overlap by ~90 %
+    assert abs(cycle_ms - candump_ms) <= 0.02 * candump_ms, (cycle_ms, candump_ms)
+
+
+def test_piped_it_prints_plain_lines_and_survives_link_down_up(monitored):
+    text = monitored.text("plain.txt")
+    lines = text.splitlines()
+    assert "\x1b[" not in text and "\u2501" not in text
+    assert all(line.startswith("t=") for line in lines), lines[:3]
+    down = [i for i, line in enumerate(lines) if "bus=DOWN" in line]
+    assert down, "no line said the bus was down"
+    after = [line for line in lines[down[-1] + 1:] if "TiltStatus=OK" in line and "tiltcan=running" in line]
+    assert len(after) >= 2, lines[down[-1]:]
+    assert monitored.json("monitor-rc.json")["rc"] == 0  # SIGINT: a clean exit
+    assert "Traceback" not in monitored.text("plain.err") + monitored.text("tty.err")
+
+
+def test_the_terminal_view_came_back_after_the_link(monitored):
+    screen = monitored.text("screen-after.txt")
+    assert "bus socketcan:" in screen and " up " in screen and "TiltStatus OK" in screen, screen
+    _, cycle_ms, _ = _estimate_row(screen)
+    assert abs(cycle_ms - 10.0) <= 0.5, cycle_ms
+    assert (monitored.dir / "mon.log").stat().st_size > 0  # --record kept writing
+    assert st_ok(monitored)
+
+
+def st_ok(job) -> bool:
+    return job.json("sigterm.json")["rc"] == 0  # the daemon survived the link too
