@@ -19,11 +19,12 @@ def _env(columns: int = 100) -> dict[str, str]:
     return env
 
 
-def stderr_on_pty(argv: list[str], timeout: float = 120.0, cwd: Path | None = None) -> tuple[int, str, str]:
-    """(exit code, stdout, what the terminal received on stderr)."""
+def stderr_on_pty(argv: list[str], timeout: float = 120.0, cwd: Path | None = None,
+                  stdout_too: bool = False) -> tuple[int, str, str]:
+    """(exit code, stdout, what the terminal received on stderr); ``stdout_too``: stdout on the terminal as well."""
     master, slave = pty.openpty()
-    proc = subprocess.Popen(argv, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=slave,
-                            env=_env(), cwd=cwd or REPO)
+    proc = subprocess.Popen(argv, stdin=subprocess.DEVNULL, stdout=slave if stdout_too else subprocess.PIPE,
+                            stderr=slave, env=_env(), cwd=cwd or REPO)
     os.close(slave)
     chunks = []
     while True:
@@ -35,7 +36,7 @@ def stderr_on_pty(argv: list[str], timeout: float = 120.0, cwd: Path | None = No
             break
         chunks.append(data)
     os.close(master)
-    out = proc.stdout.read().decode() if proc.stdout else ""
+    out = proc.stdout.read().decode() if proc.stdout is not None else ""
     rc = proc.wait(timeout)
     return rc, out, b"".join(chunks).decode(errors="replace")
 

@@ -10,6 +10,7 @@ an independent measurement of the same frames by candump in the same run.
 from __future__ import annotations
 
 import re
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -74,14 +75,19 @@ cp "$RECDIR/mon.log" "$JOB/" 2>/dev/null || true
 
 
 @pytest.fixture(scope="module")
-def monitored(can_env, shared):
+def monitored(can_env, shared, tmp_path_factory):
     sim = shared / "sim.log"
     subprocess.run([str(TILTCAN), "simulate", "--scenario", "sine", "--seconds", "10", "--seed", "3",
                     "--quiet", "-o", str(sim)], check=True)
     log = shared / "replay.log"
-    fps = fr.thin_log(sim, log, {0x100: 4, 0x101: 8, 0x102: 16})  # ~410 frames/s, as test_daemon_live
-    assert fps <= 450, fps
+    # ~210 frames/s of inputs: the guest's one CPU carries the daemon, two monitors (each
+    # receiving every input and output frame), candump and canplayer
+    fps = fr.thin_log(sim, log, {0x100: 8, 0x101: 16, 0x102: 32, 0x103: 2})
+    assert fps <= 220, fps
     job = can_env.run(COMMON + f'LOG="{log}"\n' + SCRIPT, timeout=800, name="monitor")
+    kept = tmp_path_factory.mktemp("monitor-job")  # the guest's folder goes with the guest: keep it
+    shutil.copytree(job.dir, kept, dirs_exist_ok=True)
+    job.dir = kept
     job.check()
     return job
 

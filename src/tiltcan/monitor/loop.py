@@ -93,6 +93,7 @@ class Monitor:
         writer = FrameWriter(self.record, channel=self.settings.channel) if self.record else None
         clock = self.clock
         start = clock.monotonic()
+        self.stats.start(start)
         end = None if self.duration_s is None else start + self.duration_s
         next_draw = start
         live_cm = nullcontext()

@@ -167,6 +167,11 @@ class BusStats:
         self.started: float | None = None
         self.tiltcan_rx: float | None = None
 
+    def start(self, now: float) -> None:
+        """The monitoring began at ``now`` (elapsed time counts from here, not from the first frame)."""
+        if self.started is None:
+            self.started = now
+
     def feed(self, msg: can.Message, now: float) -> None:
         """One received frame; ``now`` is when it was received (the injected clock)."""
         if self.started is None:
