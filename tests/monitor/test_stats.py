@@ -24,18 +24,23 @@ def frame(name: str, t: float, counter: int, **signals) -> can.Message:
     return msg
 
 
-def test_cycle_time_is_the_mean_period_over_the_window():
+def test_cycle_time_is_the_median_interval_over_the_window():
     stats = BusStats(CODEC, window_s=2.0)
     stamps = [0.000, 0.010, 0.021, 0.030, 0.040]  # intervals 10, 11, 9, 10 ms
     for i, t in enumerate(stamps):
         stats.feed(frame("TiltEstimate", 100 + t, i), now=t)
     row = stats.snapshot(0.05).message("TiltEstimate")
     assert row.frames == 5
-    assert row.period_ms == pytest.approx(40.0 / 4)  # span 40 ms over 4 intervals
+    assert row.period_ms == pytest.approx((10.0 + 10.0) / 2)  # intervals 9, 10, 10, 11: median 10
     assert row.max_gap_ms == pytest.approx(11.0)
     assert row.expected_ms == 10.0  # GenMsgCycleTime of 0x200
     assert row.deviation == pytest.approx(0.0, abs=1e-9)
-    assert row.rate_hz == pytest.approx(100.0)
+    assert row.rate_hz == pytest.approx(4 / 0.040)  # 4 intervals in 40 ms
+
+    stats.feed(frame("TiltEstimate", 100.540, 5), now=0.54)  # a 500 ms stall: the median holds,
+    row = stats.snapshot(0.55).message("TiltEstimate")        # the gap and the rate show it
+    assert row.period_ms == pytest.approx(10.0) and row.max_gap_ms == pytest.approx(500.0)
+    assert row.rate_hz == pytest.approx(5 / 0.540)
     assert row.age_s == pytest.approx(0.05 - 0.040)
 
 

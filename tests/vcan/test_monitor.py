@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import re
 import shutil
+import statistics
 import subprocess
 import sys
 from pathlib import Path
@@ -38,36 +39,48 @@ until_text() {  # until_text FILE PATTERN SECONDS: wait for PATTERN in FILE (ref
 }
 screen() { tmux -S "$T" capture-pane -p -t mon > "$1"; }
 start_daemon
+# -- phase 1: the terminal view (one monitor at a time: the guest has one slow CPU)
 tmux -S "$T" new-session -d -s mon -x 200 -y 70 \
   "$VBIN/tiltcan monitor --interface socketcan --channel $CAN --record $RECDIR/mon.log 2> $RECDIR/tty.err; sleep 600"
-"$VBIN/tiltcan" monitor --interface socketcan --channel "$CAN" > "$RECDIR/plain.txt" 2> "$RECDIR/plain.err" &
-MON=$!
 REFRESH='screen "$RECDIR/screen.txt"'
 until_text "$RECDIR/screen.txt" "tiltcan is running" 240
-REFRESH=':'
-until_text "$RECDIR/plain.txt" "tiltcan=running" 240
 rec
 mark play
 canplayer -I "$LOG" "$CAN=vcan0" &
 PLAY=$!
-until_text "$RECDIR/plain.txt" "TiltStatus=OK" 60
+until_text "$RECDIR/screen.txt" "TiltStatus OK" 60
 sleep 3  # the monitor's 2 s window now holds only frames from the replay
 mark captured; screen "$JOB/screen-during.txt"
 wait $PLAY
-mark played
 rec_stop
-ip link set "$CAN" down; mark down
-sleep 2.5
-ip link set "$CAN" up; mark up
+ip link set "$CAN" down; mark down1
+until_text "$RECDIR/screen.txt" "DOWN" 30
+cp "$RECDIR/screen.txt" "$JOB/screen-down.txt"
+sleep 1
+ip link set "$CAN" up; mark up1
 canplayer -I "$LOG" "$CAN=vcan0" &
 PLAY=$!
-REFRESH='screen "$RECDIR/screen.txt"'
-until_text "$RECDIR/screen.txt" "TiltStatus OK" 60
+until_text "$RECDIR/screen.txt" "vcan0 up   tiltcan is running" 60
 sleep 3
 screen "$JOB/screen-after.txt"
 wait $PLAY
+tmux -S "$T" send-keys -t mon C-c; sleep 2; tmux -S "$T" kill-server || true
+# -- phase 2: piped
+REFRESH=':'
+"$VBIN/tiltcan" monitor --interface socketcan --channel "$CAN" > "$RECDIR/plain.txt" 2> "$RECDIR/plain.err" &
+MON=$!
+until_text "$RECDIR/plain.txt" "tiltcan=running" 240
+canplayer -I "$LOG" "$CAN=vcan0" &
+PLAY=$!
+until_text "$RECDIR/plain.txt" "TiltStatus=OK" 60
+wait $PLAY
+ip link set "$CAN" down; mark down2
+sleep 2.5
+ip link set "$CAN" up; mark up2
+canplayer -I "$LOG" "$CAN=vcan0" &
+PLAY=$!
+wait $PLAY
 kill -INT $MON; set +e; wait $MON; echo "{\"rc\": $?}" > "$JOB/monitor-rc.json"; set -e
-tmux -S "$T" send-keys -t mon C-c; sleep 1; tmux -S "$T" kill-server || true
 sigterm_daemon
 cp "$RECDIR/plain.txt" "$RECDIR/plain.err" "$RECDIR/tty.err" "$JOB/"
 cp "$RECDIR/mon.log" "$JOB/" 2>/dev/null || true
@@ -113,14 +126,14 @@ def test_screen_shows_cycle_within_5_percent_and_status_ok(monitored):
 
 
 def test_the_monitors_cycle_agrees_with_candump_in_the_same_run(monitored):
-    """The figure on screen is the mean period over the last 2 s: recompute it from candump's record."""
+    """The figure on screen is the median interval over the last 2 s: recompute it from candump's
+    record of the same frames (the screen was drawn up to 0.25 s before the capture)."""
     ev = _events(monitored)
     ts = [f.t for f in fr.read_log(monitored.dir / "rec.log")
-          if f.can_id == EST and ev["captured"] - 2.0 <= f.t <= ev["captured"]]
+          if f.can_id == EST and ev["captured"] - 2.25 <= f.t <= ev["captured"]]
     assert len(ts) > 150, len(ts)
-    candump_ms = 1000 * (ts[-1] - ts[0]) / (len(ts) - 1)
+    candump_ms = 1000 * statistics.median(b - a for a, b in zip(ts, ts[1:]))
     _, cycle_ms, _ = _estimate_row(monitored.text("screen-during.txt"))
-    # the screen was drawn up to 0.25 s before the capture: the windows overlap by ~90 %
     assert abs(cycle_ms - candump_ms) <= 0.02 * candump_ms, (cycle_ms, candump_ms)
 
 
@@ -138,8 +151,11 @@ def test_piped_it_prints_plain_lines_and_survives_link_down_up(monitored):
 
 
 def test_the_terminal_view_came_back_after_the_link(monitored):
+    down = monitored.text("screen-down.txt")
+    assert "DOWN" in down and "retrying" in down, down
     screen = monitored.text("screen-after.txt")
-    assert "bus socketcan:" in screen and " up " in screen and "TiltStatus OK" in screen, screen
+    assert "vcan0 up   tiltcan is running" in screen and "TiltStatus OK" in screen, screen
+    assert "STALE" not in screen
     _, cycle_ms, _ = _estimate_row(screen)
     assert abs(cycle_ms - 10.0) <= 0.5, cycle_ms
     assert (monitored.dir / "mon.log").stat().st_size > 0  # --record kept writing

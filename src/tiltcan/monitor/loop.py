@@ -69,8 +69,14 @@ class Monitor:
         self._stop.set()
 
     def install_signal_handlers(self) -> Callable[[], None]:
-        old = {s: signal.signal(s, lambda *_: self._stop.set()) for s in (signal.SIGINT, signal.SIGTERM)}
-        return lambda: [signal.signal(s, h) for s, h in old.items()] and None
+        """SIGINT/SIGTERM stop the monitor; returns a function restoring the old handlers."""
+        old = {sig: signal.signal(sig, lambda *_: self._stop.set()) for sig in (signal.SIGINT, signal.SIGTERM)}
+
+        def restore() -> None:
+            for sig, handler in old.items():
+                signal.signal(sig, handler)
+
+        return restore
 
     def bus_line(self, now: float) -> BusLine:
         b = self.bus

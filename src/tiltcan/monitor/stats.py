@@ -5,8 +5,9 @@ Pure: frames go in with :meth:`BusStats.feed`, a :class:`Snapshot` comes out of
 clock), nothing here reads a clock, a bus or a terminal. Everything is driven by the
 DBC: a message or signal added to it appears without a change here.
 
-* cycle time: from the frames' own (kernel) timestamps over the last ``window_s``:
-  mean period = span / (frames - 1), against the message's ``GenMsgCycleTime``;
+* cycle time: from the frames' own (kernel) timestamps over the last ``window_s``: the
+  median interval, against the message's ``GenMsgCycleTime`` (a stall shows in the
+  longest interval and the rate, frames per second, instead of moving the median);
 * E2E: CRC failures, alive-counter gaps (frames lost, whole laps of 15 added back
   from the time gap when the cycle time is known), repeated and invalid counters;
 * counters (unsigned integer signals such as DiagFramesLost): their rate of change
@@ -77,7 +78,7 @@ class MessageRow:
     group: str
     sender: str
     frames: int
-    period_ms: float | None       # measured mean period over the window
+    period_ms: float | None       # measured period: the median interval over the window
     expected_ms: float | None     # GenMsgCycleTime
     max_gap_ms: float | None      # longest interval within the window
     crc_errors: int
@@ -87,9 +88,7 @@ class MessageRow:
     undecodable: int
     age_s: float | None           # time since the last frame was received (None: never)
 
-    @property
-    def rate_hz(self) -> float | None:
-        return None if not self.period_ms else 1000.0 / self.period_ms
+    rate_hz: float | None = None  # frames per second over the window: (frames - 1) / span
 
     @property
     def deviation(self) -> float | None:
@@ -265,17 +264,21 @@ class BusStats:
 
     def _row(self, s: _Message, now: float) -> MessageRow:
         stamps = s.stamps
-        period = max_gap = None
+        period = max_gap = rate = None
         if len(stamps) >= 2:
-            period = 1000.0 * (stamps[-1] - stamps[0]) / (len(stamps) - 1)
-            max_gap = 1000.0 * max(b - a for a, b in zip(stamps, list(stamps)[1:]))
+            intervals = sorted(b - a for a, b in zip(stamps, list(stamps)[1:]))
+            n = len(intervals)
+            median = intervals[n // 2] if n % 2 else 0.5 * (intervals[n // 2 - 1] + intervals[n // 2])
+            period, max_gap = 1000.0 * median, 1000.0 * intervals[-1]
+            span = stamps[-1] - stamps[0]
+            rate = (len(stamps) - 1) / span if span > 0 else None
         m = s.message
         return MessageRow(
             frame_id=m.frame_id, name=m.name, group=s.group, sender=m.senders[0] if m.senders else "",
             frames=s.frames, period_ms=period, expected_ms=None if s.expected_s is None else 1000.0 * s.expected_s,
             max_gap_ms=max_gap, crc_errors=s.crc_errors, lost=s.lost, repeated=s.repeated,
             invalid_counter=s.invalid_counter, undecodable=s.undecodable,
-            age_s=None if s.last_rx is None else now - s.last_rx,
+            age_s=None if s.last_rx is None else now - s.last_rx, rate_hz=rate,
         )
 
     @staticmethod

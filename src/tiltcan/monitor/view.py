@@ -82,6 +82,13 @@ def _cycle_style(row: MessageRow) -> str:
     return "red" if abs(d) > CYCLE_BAD else "yellow" if abs(d) > CYCLE_WARN else "green"
 
 
+def _pct(fraction: float | None) -> str:
+    if fraction is None:
+        return ""
+    text = f"{100 * fraction:+.1f}%"
+    return "+0.0%" if text == "-0.0%" else text
+
+
 def _ms(x: float | None, digits: int = 2) -> str:
     return "-" if x is None else f"{x:.{digits}f}"
 
@@ -116,7 +123,7 @@ def message_lines(snap: Snapshot) -> list[Text]:
         rep = m.repeated + m.invalid_counter
         lines.append(_cells([
             (f"{m.frame_id:03X}", ""), (m.name, ""), (str(m.frames), ""), (_ms(m.period_ms), cyc),
-            (_ms(m.expected_ms, 0), ""), ("" if dev is None else f"{100 * dev:+.1f}%", cyc),
+            (_ms(m.expected_ms, 0), ""), (_pct(dev), cyc),
             (_ms(m.max_gap_ms, 1), ""), (_ms(m.rate_hz, 1), ""),
             (str(m.crc_errors), "bold red" if m.crc_errors else ""), (str(m.lost), "bold red" if m.lost else ""),
             (str(rep), "bold red" if rep else ""), (_ms(m.age_s, 1), "red" if late else ""),
@@ -152,9 +159,20 @@ def signal_lines(title: str, rows: tuple[SignalRow, ...]) -> list[Text]:
     return lines
 
 
+STALE_S = 1.0  # values older than this are shown as stale
+
+
+def _estimate_age(snap: Snapshot) -> float | None:
+    row = next((m for m in snap.messages if m.name == "TiltEstimate"), None)
+    return None if row is None else row.age_s
+
+
 def estimate_lines(snap: Snapshot, truth: Truth | None = None, width: int = 48) -> list[Text]:
     rows = {r.name: r for r in snap.signals.get("TiltEstimate", ())}
+    age = _estimate_age(snap)
     head = Text()
+    if age is not None and age > STALE_S:
+        head.append(f"STALE (last frame {age:.1f} s ago): ", style="bold red")
     for name in ("TiltAngle", "TiltRate", "TiltStatus"):
         r = rows.get(name)
         if r is not None:
@@ -219,11 +237,15 @@ def plain_line(snap: Snapshot, bus: BusLine, truth: Truth | None = None) -> str:
     rows = {r.name: r for g in ("TiltEstimate",) for r in snap.signals.get(g, ())}
     for m in snap.messages:
         if m.name == "TiltEstimate" and m.frames:
-            dev = "" if m.deviation is None else f"({100 * m.deviation:+.1f}%)"
+            dev = "" if m.deviation is None else f"({_pct(m.deviation)})"
             parts.append(f"TiltEstimate={_ms(m.period_ms)}ms{dev}")
-    for name in ("TiltStatus", "TiltAngle", "TiltRate"):
-        if name in rows and rows[name].value is not None:
-            parts.append(f"{name}={rows[name].text}")
+    age = _estimate_age(snap)
+    if age is not None and age > STALE_S:
+        parts.append(f"TiltEstimate=stale({age:.1f}s)")
+    else:
+        for name in ("TiltStatus", "TiltAngle", "TiltRate"):
+            if name in rows and rows[name].value is not None:
+                parts.append(f"{name}={rows[name].text}")
     if truth is not None:
         parts.append(f"truth={truth.angle:+.3f} err={truth.error:+.3f}")
     parts.append(f"crc_err={sum(m.crc_errors for m in snap.messages)}")
