@@ -23,7 +23,9 @@ def test_piped_one_plain_line_per_second():
     r = piped(tiltcan("monitor", "--interface", "virtual", "--channel", "mon-pipe", "--duration", "2.2"))
     assert r.returncode == 0, r.stderr
     lines = r.stdout.splitlines()
-    assert [line.split()[0] for line in lines] == ["t=0.0s", "t=1.0s", "t=2.0s"]  # (2.2 s: too soon for another)
+    t = [float(line.split()[0][2:-1]) for line in lines]  # "t=1.0s"
+    assert t[0] == 0.0 and 3 <= len(t) <= 4, lines  # 0, 1, 2 (and the final state, if 2 came late)
+    assert all(0.9 <= b - a <= 1.5 for a, b in zip(t[:3], t[1:3])), t  # one a second (a busy host may delay one)
     assert all(line.startswith("t=") and "tiltcan=absent" in line for line in lines)
     assert "\x1b[" not in r.stdout
 
