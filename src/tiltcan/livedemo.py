@@ -56,16 +56,16 @@ def virtual_channel() -> str:
     return f"tiltcan-demo-{os.getpid()}-{time.monotonic_ns()}"
 
 
-def _daemon_logging(path: Path) -> tuple[logging.Logger, logging.Handler, bool]:
+def _daemon_logging(path: Path) -> tuple[logging.Logger, logging.Handler, tuple[bool, int]]:
     """The daemon's log lines go to a file: they must not scroll through the live view."""
     logger = logging.getLogger("tiltcan")
     handler = logging.FileHandler(path, mode="w")
     handler.setFormatter(logging.Formatter("%(asctime)s %(levelname)s %(name)s: %(message)s"))
-    old_propagate = logger.propagate
+    old = (logger.propagate, logger.level)
     logger.addHandler(handler)
     logger.setLevel(logging.INFO)
     logger.propagate = False
-    return logger, handler, old_propagate
+    return logger, handler, old
 
 
 def _shifted_logs(record: Path, bus_log: Path, output_log: Path, offset: float, codec) -> int:
@@ -168,7 +168,8 @@ def run_live(
             player_bus.shutdown()
         logger.removeHandler(handler)
         handler.close()
-        logger.propagate = propagate
+        logger.propagate, level = propagate
+        logger.setLevel(level)
     if failure:
         raise TiltcanError(f"live demo: the daemon failed: {failure[0]}") from failure[0]
     bus_log, output_log = out_dir / "bus.log", out_dir / "tiltcan.log"
