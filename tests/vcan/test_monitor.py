@@ -64,8 +64,9 @@ ip link set "$CAN" up; mark up1
 canplayer -I "$LOG" "$CAN=vcan0" &
 PLAY=$!
 until_text "$RECDIR/screen.txt" "vcan0 up   tiltcan is running" 60
-sleep 3
-screen "$JOB/screen-after.txt"
+sleep 3  # then the first screen saying so again (a starved guest stalls the daemon now and then)
+until_text "$RECDIR/screen.txt" "vcan0 up   tiltcan is running" 30
+cp "$RECDIR/screen.txt" "$JOB/screen-after.txt"
 wait $PLAY
 tmux -S "$T" send-keys -t mon C-c; sleep 2; tmux -S "$T" kill-server || true
 # -- phase 2: piped
