@@ -1,0 +1,1 @@
+"""Parameter identification (paper section IV, eq. 23-28): optimisers, `calibrate`, mounting zero."""
