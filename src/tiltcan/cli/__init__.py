@@ -11,7 +11,7 @@ from tiltcan import __version__
 from tiltcan.errors import ConfigError, TiltcanError
 
 # Subcommand modules, in the order ``tiltcan --help`` lists them.
-SUBCOMMANDS = ("run", "process", "simulate", "demo", "evaluate", "config")
+SUBCOMMANDS = ("run", "process", "simulate", "demo", "evaluate", "config", "calibrate")
 
 EXIT_OK = 0
 EXIT_FAILURE = 1   # the work failed at run time (a bus that never opened, an unreadable log)

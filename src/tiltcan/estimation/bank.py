@@ -112,6 +112,7 @@ class EstimatorBank:
         self._damping = s.pendulum.damping
         self._inertia = s.pendulum.inertia
         self._lever = s.pendulum.lever
+        self._mount = s.mount_offset  # subtracted from every output angle (estimates())
         a3 = s.alg3
         self.set_alg3_params(a3.k, a3.l, a3.m, a3.n)
         if s.kalman.measurement not in MEASUREMENTS:
@@ -218,6 +219,9 @@ class EstimatorBank:
         g = self._gch.g
         bias = kalman.bias
         angles = self._filter.out if self._filter is not None else self._held()
+        if self._mount:
+            off = self._mount
+            angles = [a - off for a in angles]
         return Estimates(
             accel=angles[0],
             pendulum=angles[1],

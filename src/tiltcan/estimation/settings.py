@@ -86,3 +86,7 @@ class EstimationSettings:
     alg3: Alg3Settings = field(default_factory=Alg3Settings)
     kalman: KalmanSettings = field(default_factory=KalmanSettings)
     output_filter: OutputFilterSettings = field(default_factory=OutputFilterSettings)
+    mount_offset: float = setting(
+        0.0, unit="deg", min=-90.0, max=90.0,
+        doc="mounting zero (tiltcan calibrate --zero): subtracted from every output angle",
+    )

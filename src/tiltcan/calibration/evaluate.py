@@ -1,0 +1,115 @@
+"""The estimators run over a calibration segment, for many parameter sets: the one seam
+between calibration and the estimator implementation.
+
+``estimate`` returns every requested estimator's output at the potentiometer's sample
+times for each of ``m`` settings. Today it drives the streaming :class:`EstimatorBank`
+(the code that runs live, sample by sample); the batch twins of issue 9 replace the
+body of :func:`_run_many` and nothing else.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Sequence
+from functools import lru_cache
+
+import numpy as np
+from numpy.typing import NDArray
+
+from tiltcan.calibration.data import Segment
+from tiltcan.estimation.bank import EstimatorBank
+from tiltcan.estimation.settings import EstimationSettings
+
+Array = NDArray[np.float64]
+
+SETTLE_S = 1.0  # the first second of each log is not scored (filters start up)
+
+
+def with_values(settings: EstimationSettings, keys: Sequence[str], values: Sequence[float]) -> EstimationSettings:
+    """``settings`` with the dotted keys (``"pendulum.damping"``) set to ``values``."""
+    tables: dict[str, dict[str, float]] = {}
+    top: dict[str, float] = {}
+    for key, value in zip(keys, values):
+        table, _, name = key.rpartition(".")
+        if table:
+            tables.setdefault(table, {})[name] = value
+        else:
+            top[name] = value
+    changes: dict[str, object] = dict(top)
+    for table, fields in tables.items():
+        sub = getattr(settings, table)
+        kinds = {f.name: f.type for f in dataclasses.fields(sub)}
+        cast = {k: (int(round(v)) if kinds[k] in (int, "int") else float(v)) for k, v in fields.items()}
+        changes[table] = dataclasses.replace(sub, **cast)
+    return dataclasses.replace(settings, **changes)
+
+
+@lru_cache(maxsize=8)
+def _events(seg: Segment) -> tuple[tuple[int, float, float, float], ...]:
+    """All samples of ``seg`` in time order as (kind, t, a, b); kind 0 pendulum, 1 gyro,
+    2 accel, 3 pot (a = index of the pot sample). Ties keep the sensors' order."""
+    parts = [
+        (np.zeros(seg.pendulum_t.size), seg.pendulum_t, seg.pendulum, np.zeros(seg.pendulum_t.size)),
+        (np.ones(seg.gyro_t.size), seg.gyro_t, seg.gyro, np.zeros(seg.gyro_t.size)),
+        (np.full(seg.accel_t.size, 2.0), seg.accel_t, seg.accel_x, seg.accel_y),
+        (np.full(seg.pot_t.size, 3.0), seg.pot_t, np.arange(seg.pot_t.size, dtype=float), np.zeros(seg.pot_t.size)),
+    ]
+    kind = np.concatenate([p[0] for p in parts])
+    t = np.concatenate([p[1] for p in parts])
+    a = np.concatenate([p[2] for p in parts])
+    b = np.concatenate([p[3] for p in parts])
+    order = np.lexsort((kind, t))
+    return tuple(zip(kind[order].astype(int).tolist(), t[order].tolist(), a[order].tolist(), b[order].tolist()))
+
+
+def _run_one(seg: Segment, settings: EstimationSettings, names: Sequence[str]) -> Array:
+    bank = EstimatorBank(settings)
+    out = np.full((len(names), seg.pot_t.size), np.nan)
+    on_p, on_g, on_a, est = bank.on_pendulum, bank.on_gyro, bank.on_accel, bank.estimates
+    for kind, t, a, b in _events(seg):
+        if kind == 0:
+            on_p(t, a)
+        elif kind == 1:
+            on_g(t, a)
+        elif kind == 2:
+            on_a(t, a, b)
+        else:
+            e = est()
+            out[:, int(a)] = [getattr(e, n) for n in names]
+    return out
+
+
+def _run_many(seg: Segment, settings: Sequence[EstimationSettings], names: Sequence[str]) -> Array:
+    """Shape (m, len(names), pot samples)."""
+    return np.stack([_run_one(seg, s, names) for s in settings])
+
+
+def estimate(seg: Segment, settings: Sequence[EstimationSettings], names: Sequence[str]) -> Array:
+    """Every estimator in ``names`` at the pot's sample times, per settings: (m, len(names), T)."""
+    return _run_many(seg, list(settings), list(names))
+
+
+def scored(seg: Segment) -> NDArray[np.bool_]:
+    """The pot samples that count (after the settling time)."""
+    return seg.pot_t >= seg.pot_t[0] + SETTLE_S if seg.pot_t.size else np.zeros(0, dtype=bool)
+
+
+def rms_errors(segs: Sequence[Segment], settings: Sequence[EstimationSettings], names: Sequence[str],
+               min_coverage: float = 0.9) -> Array:
+    """Eq. 23 per settings and estimator: RMS(theta_est - PotAngle) over every log's scored
+    samples, shape (m, len(names)). An estimator with a value on fewer than
+    ``min_coverage`` of them scores +inf."""
+    sq = np.zeros((len(settings), len(names)))
+    count = np.zeros((len(settings), len(names)))
+    total = 0
+    for seg in segs:
+        keep = scored(seg)
+        est = estimate(seg, settings, names)[:, :, keep]
+        err = est - seg.pot[keep]
+        ok = np.isfinite(err)
+        sq += np.where(ok, err * err, 0.0).sum(axis=2)
+        count += ok.sum(axis=2)
+        total += int(keep.sum())
+    with np.errstate(invalid="ignore", divide="ignore"):
+        rms = np.sqrt(sq / count)
+    return np.where(count >= min_coverage * max(total, 1), rms, np.inf)

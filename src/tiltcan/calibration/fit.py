@@ -1,0 +1,187 @@
+"""Fit the estimators' parameters against the potentiometer (paper section IV, eq. 23-28).
+
+Every cost simulates the estimator that runs live (:mod:`tiltcan.calibration.evaluate`)
+over the logs and scores it against PotAngle; nothing is fitted by differentiating
+phi twice. Groups, fitted in this order:
+
+``pendulum``
+    damping, inertia and lever (K, L, J of the gyro-driven pendulum model) on the
+    model's output theta = phi + psi_model (the Kalman filter's measurement);
+``differentiator``
+    window and prefilter cut-off of Algorithms 1-3 (discrete: a grid search) on
+    Algorithm 2's error with the pendulum parameters just fitted;
+``alg3``
+    Algorithm 3's K, L, M, N on Algorithm 3's error, started from the exact
+    coefficients for the fitted pendulum (damping, inertia, lever - inertia, 0).
+
+The optimiser minimises eq. 23 squared (the mean square error): the same minimiser,
+and near a small minimum the RMS is a hyperbola whose finite-difference Hessian is
+poor at any practical dp, while the mean square is close to a quadratic.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from tiltcan.calibration.data import CalibrationError, Segment
+from tiltcan.calibration.evaluate import rms_errors, with_values
+from tiltcan.calibration.optimize import OptimResult, newton_fd, scipy_fit
+from tiltcan.estimation.settings import EstimationSettings
+
+GROUPS = ("pendulum", "differentiator", "alg3")
+METHODS = ("newton", "scipy")
+REPORTED = ("accel", "pendulum", "alg1", "alg2", "alg3", "model", "kalman")  # RMS before/after
+
+# (key, lower, upper, dp): bounds are physical (a pendulum has damping, inertia >= 0);
+# dp ~ 0.2 % of a typical value, the finite-difference increment of eq. 25-28.
+_PENDULUM = (("pendulum.damping", 1e-4, 1.0, 1e-4), ("pendulum.inertia", 1e-4, 0.1, 2e-5),
+             ("pendulum.lever", 0.0, 0.2, 1e-4))
+_ALG3 = (("alg3.k", -1.0, 1.0, 1e-4), ("alg3.l", -0.1, 0.1, 2e-5), ("alg3.m", -0.1, 0.1, 2e-5),
+         ("alg3.n", -0.5, 0.5, 1e-5))
+WINDOWS = (8, 12, 16, 24, 32)
+PREFILTERS_HZ = (0.0, 4.0, 6.0, 10.0, 15.0)
+
+# excitation: below these the log cannot identify the pendulum's dynamics
+MIN_POT_SPAN_DEG = 2.0
+MIN_RATE_RMS_DPS = 2.0
+MIN_SCORED_SAMPLES = 200
+MOTION_HINT = ("record 10 s or more of tilt motion with the potentiometer connected: a sweep "
+               "through the pendulum's resonance (e.g. `tiltcan simulate --scenario chirp`) or tilt steps "
+               "of 10 deg or more")
+
+
+@dataclass(frozen=True)
+class Stage:
+    group: str
+    keys: tuple[str, ...]
+    before: float  # eq. 23, deg
+    after: float
+    result: OptimResult | None  # None for the grid search
+    evaluations: int
+
+
+@dataclass
+class Calibration:
+    settings: EstimationSettings
+    initial: EstimationSettings
+    method: str
+    stages: list[Stage] = field(default_factory=list)
+    rms_before: dict[str, float] = field(default_factory=dict)
+    rms_after: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def iterations(self) -> int:
+        return sum(s.result.iterations for s in self.stages if s.result is not None)
+
+    @property
+    def evaluations(self) -> int:
+        return sum(s.evaluations for s in self.stages)
+
+
+def check_observable(segs: Sequence[Segment]) -> None:
+    """Refuse logs that cannot identify the parameters (CalibrationError says what to record)."""
+    for seg in segs:
+        if seg.pot_t.size == 0:
+            raise CalibrationError(f"{seg.name}: no PotAngle frames: calibration needs the rig's "
+                                   f"potentiometer as the reference; {MOTION_HINT}")
+        for name, t in (("PendulumAngle", seg.pendulum_t), ("GyroRate", seg.gyro_t)):
+            if t.size < 2:
+                raise CalibrationError(f"{seg.name}: no usable {name} frames ({seg.frames} frames read, "
+                                       f"{seg.rejected} rejected); {MOTION_HINT}")
+    pot = np.concatenate([s.pot for s in segs])
+    rate = np.concatenate([s.gyro - np.median(s.gyro) for s in segs])
+    span = float(np.percentile(pot, 99) - np.percentile(pot, 1))
+    rate_rms = float(np.sqrt(np.mean(rate * rate)))
+    if span < MIN_POT_SPAN_DEG and rate_rms < MIN_RATE_RMS_DPS:
+        raise CalibrationError(
+            f"{', '.join(s.name for s in segs)}: static log (PotAngle spans {span:.2f} deg, gyro rate "
+            f"RMS {rate_rms:.2f} deg/s): no excitation to identify the pendulum; {MOTION_HINT}")
+    n = sum(int((s.pot_t >= s.pot_t[0] + 1.0).sum()) for s in segs)
+    if n < MIN_SCORED_SAMPLES:
+        raise CalibrationError(f"only {n} PotAngle samples after the first second (need "
+                               f"{MIN_SCORED_SAMPLES}); {MOTION_HINT}")
+
+
+def _mse_cost(segs: Sequence[Segment], base: EstimationSettings, keys: Sequence[str], name: str):
+    def cost(p: NDArray[np.float64]) -> NDArray[np.float64]:
+        pts = np.atleast_2d(p)
+        rms = rms_errors(segs, [with_values(base, keys, row) for row in pts], [name])[:, 0]
+        return rms * rms  # eq. 23, squared (module docstring)
+    return cost
+
+
+def _minimise(method: str, segs: Sequence[Segment], base: EstimationSettings,
+              spec: Sequence[tuple[str, float, float, float]], start: Sequence[float], name: str,
+              group: str) -> tuple[EstimationSettings, Stage]:
+    keys = tuple(s[0] for s in spec)
+    lo = np.array([s[1] for s in spec])
+    hi = np.array([s[2] for s in spec])
+    dp = np.array([s[3] for s in spec])
+    cost = _mse_cost(segs, base, keys, name)
+    x0 = np.clip(np.asarray(start, dtype=float), lo, hi)
+    if method == "newton":
+        res = newton_fd(cost, x0, lo, hi, dp=dp, max_iter=40, tol=1e-7, xtol=0.05)
+    else:
+        res = scipy_fit(cost, x0, lo, hi, dp=dp, max_iter=100, tol=1e-10)
+    if not np.isfinite(res.initial_cost) and not np.isfinite(res.cost):
+        raise CalibrationError(f"{name} has no value on the log (asin out of range or inputs missing); "
+                               f"{MOTION_HINT}")
+    if res.singular:
+        raise CalibrationError(
+            f"the {group} parameters ({', '.join(k.split('.')[1] for k in keys)}) are not identifiable "
+            f"from these logs (finite-difference Hessian singular, condition {res.condition:.3g}); "
+            f"{MOTION_HINT}")
+    best = res.x if res.cost <= res.initial_cost else x0
+    fitted = with_values(base, keys, best)
+    stage = Stage(group, keys, float(np.sqrt(res.initial_cost)), float(np.sqrt(min(res.cost, res.initial_cost))),
+                  res, res.evaluations)
+    return fitted, stage
+
+
+def _grid_differentiator(segs: Sequence[Segment], base: EstimationSettings) -> tuple[EstimationSettings, Stage]:
+    keys = ("differentiator.window", "differentiator.prefilter_hz")
+    grid = [(w, f) for w in WINDOWS for f in PREFILTERS_HZ]
+    d = base.differentiator
+    if (d.window, d.prefilter_hz) not in grid:
+        grid.insert(0, (d.window, d.prefilter_hz))
+    candidates = [with_values(base, keys, (w, f)) for w, f in grid]
+    rms = rms_errors(segs, [base, *candidates], ["alg2"])[:, 0]
+    i = int(np.argmin(rms[1:]))
+    best = candidates[i] if rms[1 + i] < rms[0] else base
+    return best, Stage("differentiator", keys, float(rms[0]), float(min(rms[0], rms[1 + i])), None, len(rms))
+
+
+def calibrate(segs: Sequence[Segment], initial: EstimationSettings, method: str = "newton",
+              groups: Sequence[str] = GROUPS) -> Calibration:
+    """Fit ``groups`` (in the order of :data:`GROUPS`) starting from ``initial``."""
+    if method not in METHODS:
+        raise CalibrationError(f"unknown method {method!r} (choose from: {', '.join(METHODS)})")
+    unknown = [g for g in groups if g not in GROUPS]
+    if unknown:
+        raise CalibrationError(f"--fit: unknown group {unknown[0]!r} (choose from: {', '.join(GROUPS)})")
+    check_observable(segs)
+    cal = Calibration(initial, initial, method)
+    before = rms_errors(segs, [initial], REPORTED)[0]
+    cal.rms_before = dict(zip(REPORTED, map(float, before)))
+    s = initial
+    if "pendulum" in groups:
+        p = s.pendulum
+        s, stage = _minimise(method, segs, s, _PENDULUM, (p.damping, p.inertia, p.lever), "model", "pendulum")
+        cal.stages.append(stage)
+    if "differentiator" in groups:
+        s, stage = _grid_differentiator(segs, s)
+        cal.stages.append(stage)
+    if "alg3" in groups:
+        p = s.pendulum
+        start = (p.damping, p.inertia, p.lever - p.inertia, 0.0) if "pendulum" in groups else (
+            s.alg3.k, s.alg3.l, s.alg3.m, s.alg3.n)
+        s, stage = _minimise(method, segs, s, _ALG3, start, "alg3", "alg3")
+        cal.stages.append(stage)
+    cal.settings = s
+    after = rms_errors(segs, [s], REPORTED)[0]
+    cal.rms_after = dict(zip(REPORTED, map(float, after)))
+    return cal

@@ -1,0 +1,94 @@
+"""The params file's content: fitted tables plus ``[meta]`` provenance."""
+
+from __future__ import annotations
+
+import datetime as _dt
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from tiltcan import __version__
+from tiltcan.calibration.data import Segment
+from tiltcan.calibration.fit import Calibration
+from tiltcan.calibration.zero import Zero
+
+
+def _now() -> str:
+    return _dt.datetime.now(_dt.timezone.utc).replace(microsecond=0).isoformat()
+
+
+def _verdict(cal: Calibration) -> str:
+    parts = []
+    for s in cal.stages:
+        if s.result is None:
+            parts.append(f"{s.group}: grid best of {s.evaluations - 1}")
+            continue
+        state = "converged" if s.result.converged else f"not converged ({s.result.reason})"
+        parts.append(f"{s.group}: {state}, Hessian condition {s.result.condition:.3g}")
+    ok = all(s.result is None or s.result.converged for s in cal.stages)
+    return ("identified" if ok else "usable, check the log") + ": " + "; ".join(parts)
+
+
+def params_document(cal: Calibration, segs: Sequence[Segment], groups: Sequence[str]) -> tuple[dict[str, Any], str]:
+    s = cal.settings
+    stages = [
+        {
+            "group": st.group,
+            "keys": [k for k in st.keys],
+            "rms_before_deg": st.before,
+            "rms_after_deg": st.after,
+            "iterations": st.result.iterations if st.result else 0,
+            "evaluations": st.evaluations,
+            "converged": bool(st.result.converged) if st.result else True,
+            "reason": st.result.reason if st.result else "grid search",
+            "hessian_condition": float(st.result.condition) if st.result else 0.0,
+        }
+        for st in cal.stages
+    ]
+    first = cal.stages[0] if cal.stages else None
+    meta: dict[str, Any] = {
+        "source": "tiltcan calibrate",
+        "tiltcan_version": __version__,
+        "date": _now(),
+        "method": cal.method,
+        "iterations": cal.iterations,
+        "evaluations": cal.evaluations,
+        "fitted": list(groups),
+        "cost": "eq. 23: RMS(theta_est - PotAngle), deg, after the first second of each log",
+        "cost_before_deg": first.before if first else 0.0,
+        "cost_after_deg": first.after if first else 0.0,
+        "verdict": _verdict(cal),
+        "rms_before_deg": dict(cal.rms_before),
+        "rms_after_deg": dict(cal.rms_after),
+        "stages": stages,
+        "inputs": [{"name": g.name, "sha256": g.sha256, "seconds": round(g.seconds, 3)} for g in segs],
+    }
+    est: dict[str, Any] = {}
+    if "pendulum" in groups:
+        est["pendulum"] = {"damping": s.pendulum.damping, "inertia": s.pendulum.inertia, "lever": s.pendulum.lever}
+    if "differentiator" in groups:
+        est["differentiator"] = {"window": s.differentiator.window, "prefilter_hz": s.differentiator.prefilter_hz}
+    if "alg3" in groups:
+        est["alg3"] = {"k": s.alg3.k, "l": s.alg3.l, "m": s.alg3.m, "n": s.alg3.n}
+    if s.mount_offset:
+        est["mount_offset"] = s.mount_offset
+    header = ("tiltcan parameter file written by `tiltcan calibrate` (read it with --params).\n"
+              "[meta] is provenance; the [estimation.*] tables are the fitted parameters.")
+    return {"meta": meta, "estimation": est}, header
+
+
+def zero_document(z: Zero, seg: Segment, out: Path) -> tuple[dict[str, Any], str]:
+    meta: dict[str, Any] = {
+        "source": "tiltcan calibrate --zero",
+        "tiltcan_version": __version__,
+        "date": _now(),
+        "zero_angle_deg": z.angle,
+        "zero_measured_deg": z.measured,
+        "zero_rest_seconds": round(z.seconds, 3),
+        "zero_rest_check": (f"0.5 s means: gyro deviation {z.gyro_dev_dps:.3f} deg/s, pendulum rate "
+                            f"{z.pendulum_rate_dps:.3f} deg/s, pendulum span {z.pendulum_span_deg:.3f} deg"),
+        "inputs": [{"name": seg.name, "sha256": seg.sha256, "seconds": round(seg.seconds, 3)}],
+    }
+    header = ("tiltcan parameter file written by `tiltcan calibrate --zero` (read it with --params).\n"
+              "estimation.mount_offset is subtracted from every output angle.")
+    return {"meta": meta, "estimation": {"mount_offset": z.offset}}, header

@@ -1,0 +1,99 @@
+"""``tiltcan calibrate``: fit the estimators' parameters against PotAngle, or set the mounting zero."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import Any
+
+from tiltcan.cli.common import add_settings_options, settings_from_args
+
+
+def add_subparser(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    parser = subparsers.add_parser(
+        "calibrate",
+        help="fit the parameters against a potentiometer log, or set the mounting zero",
+        description=(
+            "Fit the estimators' parameters (paper eq. 23-28) to logs that contain PotAngle "
+            "(any python-can format) and write a params file for --params. With --zero LOG: "
+            "write estimation.mount_offset from a log recorded at rest at a known angle."
+        ),
+    )
+    parser.add_argument("inputs", type=Path, nargs="*", metavar="IN", help="calibration logs with PotAngle")
+    parser.add_argument("-o", "--output", type=Path, required=True, metavar="PARAMS.toml", help="params file to write")
+    parser.add_argument("--method", choices=("newton", "scipy"), default="newton",
+                        help="newton: the paper's finite-difference Newton, safeguarded (default); "
+                             "scipy: scipy.optimize cross-check")
+    parser.add_argument("--fit", metavar="LIST", default="pendulum,differentiator,alg3",
+                        help="comma-separated groups to fit: pendulum, differentiator, alg3 (default: all)")
+    parser.add_argument("--zero", type=Path, metavar="LOG", help="set the mounting zero from a rest log instead")
+    parser.add_argument("--angle", type=float, default=0.0, metavar="DEG",
+                        help="the known angle of the --zero log, deg (default: 0, level)")
+    parser.add_argument("-q", "--quiet", action="store_true", help="no summary on stderr")
+    add_settings_options(parser)
+    parser.set_defaults(func=_do_calibrate)
+
+
+def _do_calibrate(args: argparse.Namespace) -> int:
+    from tiltcan.calibration.data import CalibrationError
+
+    if args.zero is not None:
+        if args.inputs:
+            raise CalibrationError("give either calibration logs or --zero LOG, not both")
+        return _zero(args)
+    if not args.inputs:
+        raise CalibrationError("no input log: give one or more logs with PotAngle (or --zero LOG)")
+    for p in args.inputs:
+        if p.resolve() == args.output.resolve():
+            raise CalibrationError(f"params file {args.output}: is an input log; choose another file")
+    return _fit(args)
+
+
+def _fit(args: argparse.Namespace) -> int:
+    from tiltcan.calibration.data import read_segment
+    from tiltcan.calibration.fit import calibrate
+    from tiltcan.calibration.report import params_document
+    from tiltcan.calibration.paramsfile import write_params
+
+    settings = settings_from_args(args)
+    groups = [g.strip() for g in args.fit.split(",") if g.strip()]
+    segs = [read_segment(p) for p in args.inputs]
+    cal = calibrate(segs, settings.estimation, args.method, groups)
+    doc, header = params_document(cal, segs, groups)
+    write_params(args.output, doc, header)
+    if not args.quiet:
+        _summary(cal, args.output)
+    return 0
+
+
+def _summary(cal: Any, out: Path) -> None:
+    print(f"calibrate ({cal.method}, {cal.iterations} iterations, {cal.evaluations} evaluations) -> {out}",
+          file=sys.stderr)
+    for s in cal.stages:
+        print(f"  {s.group:<15} eq. 23 RMS {s.before:.4f} -> {s.after:.4f} deg", file=sys.stderr)
+    names = " ".join(f"{k} {cal.rms_before[k]:.3f}->{cal.rms_after[k]:.3f}" for k in cal.rms_after)
+    print(f"  RMS per estimator, deg: {names}", file=sys.stderr)
+
+
+def _zero(args: argparse.Namespace) -> int:
+    import math
+
+    from tiltcan.calibration.data import CalibrationError, read_segment
+    from tiltcan.calibration.report import zero_document
+    from tiltcan.calibration.paramsfile import write_params
+    from tiltcan.calibration.zero import mounting_zero
+
+    if not math.isfinite(args.angle) or abs(args.angle) > 90.0:
+        raise CalibrationError(f"--angle {args.angle}: must be a finite angle within +-90 deg")
+    settings = settings_from_args(args)
+    seg = read_segment(args.zero)
+    z = mounting_zero(seg, settings.estimation, args.angle)
+    if abs(z.offset) > 90.0:
+        raise CalibrationError(f"{seg.name}: mounting offset {z.offset:.2f} deg is beyond +-90 deg")
+    doc, header = zero_document(z, seg, args.output)
+    write_params(args.output, doc, header)
+    if not args.quiet:
+        print(f"mounting zero: {settings.estimation.primary} reads {z.measured:.3f} deg at rest, known "
+              f"{z.angle:g} deg -> estimation.mount_offset = {z.offset:.4f} deg -> {args.output}", file=sys.stderr)
+    return 0
