@@ -2,9 +2,9 @@
 between calibration and the estimator implementation.
 
 ``estimate`` returns every requested estimator's output at the potentiometer's sample
-times for each of ``m`` settings. Today it drives the streaming :class:`EstimatorBank`
-(the code that runs live, sample by sample); the batch twins of issue 9 replace the
-body of :func:`_run_many` and nothing else.
+times for each of ``m`` settings, through the batch twins (:mod:`tiltcan.estimation.batch`, equal to the streaming bank
+to 1e-9 deg); :func:`_run_many_streaming` is the streaming bank itself, the reference
+the seam is tested against.
 """
 
 from __future__ import annotations
@@ -18,6 +18,7 @@ from numpy.typing import NDArray
 
 from tiltcan.calibration.data import Segment
 from tiltcan.estimation.bank import EstimatorBank
+from tiltcan.estimation.batch import BatchBank, BatchInputs
 from tiltcan.estimation.settings import EstimationSettings
 
 Array = NDArray[np.float64]
@@ -79,9 +80,30 @@ def _run_one(seg: Segment, settings: EstimationSettings, names: Sequence[str]) -
     return out
 
 
-def _run_many(seg: Segment, settings: Sequence[EstimationSettings], names: Sequence[str]) -> Array:
-    """Shape (m, len(names), pot samples)."""
+def _run_many_streaming(seg: Segment, settings: Sequence[EstimationSettings], names: Sequence[str]) -> Array:
+    """The reference: the streaming bank, sample by sample. Shape (m, len(names), pot samples)."""
     return np.stack([_run_one(seg, s, names) for s in settings])
+
+
+@lru_cache(maxsize=8)
+def _batch_bank(seg: Segment) -> tuple[BatchBank, Array]:
+    """The batch twin over ``seg`` (it caches the differentiators per window/prefilter) and the
+    tick times that read it as a pot sample does: after every event stamped at or before it."""
+    inputs = BatchInputs.from_arrays(pendulum=(seg.pendulum_t, seg.pendulum), gyro=(seg.gyro_t, seg.gyro),
+                                     accel=(seg.accel_t, seg.accel_x, seg.accel_y))
+    return BatchBank(inputs), np.nextafter(seg.pot_t, np.inf)
+
+
+def _run_many(seg: Segment, settings: Sequence[EstimationSettings], names: Sequence[str]) -> Array:
+    """The batch twins (tiltcan.estimation.batch, equal to the streaming bank to 1e-9 deg).
+    Shape (m, len(names), pot samples)."""
+    bank, ticks = _batch_bank(seg)
+    out = np.empty((len(settings), len(names), ticks.size))
+    for i, s in enumerate(settings):
+        at = bank.run(s).at_ticks(ticks)
+        for j, n in enumerate(names):
+            out[i, j] = at[n] - s.mount_offset  # the bank's estimates() subtracts it too
+    return out
 
 
 def estimate(seg: Segment, settings: Sequence[EstimationSettings], names: Sequence[str]) -> Array:

@@ -42,6 +42,9 @@ _PENDULUM = (("pendulum.damping", 1e-4, 1.0, 1e-4), ("pendulum.inertia", 1e-4, 0
              ("pendulum.lever", 0.0, 0.2, 1e-4))
 _ALG3 = (("alg3.k", -1.0, 1.0, 1e-4), ("alg3.l", -0.1, 0.1, 2e-5), ("alg3.m", -0.1, 0.1, 2e-5),
          ("alg3.n", -0.5, 0.5, 1e-5))
+# Newton stops when the mean square error changes by less than this, relative: below it the
+# finite-difference gradient is at the cost's numerical noise (measured: ~1e-6 on a 10 s log)
+NEWTON_TOL = 1e-5
 WINDOWS = (8, 12, 16, 24, 32)
 PREFILTERS_HZ = (0.0, 4.0, 6.0, 10.0, 15.0)
 
@@ -124,7 +127,7 @@ def _minimise(method: str, segs: Sequence[Segment], base: EstimationSettings,
     cost = _mse_cost(segs, base, keys, name)
     x0 = np.clip(np.asarray(start, dtype=float), lo, hi)
     if method == "newton":
-        res = newton_fd(cost, x0, lo, hi, dp=dp, max_iter=40, tol=1e-7, xtol=0.05)
+        res = newton_fd(cost, x0, lo, hi, dp=dp, max_iter=40, tol=NEWTON_TOL, xtol=0.05)
     else:
         res = scipy_fit(cost, x0, lo, hi, dp=dp, max_iter=100, tol=1e-10)
     if not np.isfinite(res.initial_cost) and not np.isfinite(res.cost):

@@ -32,8 +32,9 @@ scaled by ``dp`` so that parameters of different magnitude weigh alike:
 * **accept/reject**: the full step and three shorter ones (1, 1/2, 1/4, 1/8) are
   evaluated in one batch; the best is accepted if it lowers the cost, otherwise
   the step is rejected and the radius and damping change as above;
-* **convergence**: relative cost change below ``tol`` together with a scaled step
-  below ``xtol``, or a scaled projected gradient below ``gtol``; **iteration cap**
+* **convergence**: an accepted step that changes the cost by less than ``tol`` relative
+  or moves less than ``xtol`` (scaled), or a scaled projected gradient below ``gtol``
+  (relative to max(1, |F|)); **iteration cap**
   ``max_iter``; the reason is reported.
 """
 
@@ -48,6 +49,8 @@ from numpy.typing import ArrayLike, NDArray
 Cost = Callable[[NDArray[np.float64]], "float | NDArray[np.float64]"]
 Residuals = Callable[[NDArray[np.float64]], NDArray[np.float64]]
 
+import os
+_DEBUG = bool(os.environ.get("OPT_DEBUG"))
 SINGULAR_CONDITION = 1e10  # a scaled Hessian with cond above this is treated as singular
 
 
@@ -233,11 +236,20 @@ def newton_fd(
         norm = float(np.linalg.norm(s))
         if norm > radius:
             s *= radius / norm
+        model_drop = -(g @ s + 0.5 * s @ hess @ s)  # the quadratic model's predicted decrease
+        if model_drop <= tol * abs(f):
+            reason, converged = "predicted decrease below tol", True
+            break
         trials = np.array([np.clip(x + a * s * scale, lo, hi) for a in (1.0, 0.5, 0.25, 0.125)])
         ft = evaluate(cost, trials)
         evals += len(trials)
         best = int(np.argmin(ft))
+        if _DEBUG:
+            print("it", it, "f", f, "ft", ft, "pred", model_drop, "mu", mu, "radius", radius, "g", g)
         if not ft[best] < f:
+            if ft[best] - f <= tol * abs(f):
+                reason, converged = "flat within tol: no step lowers the cost", True
+                break
             mu = max(10.0 * mu, 1e-6 * float(np.max(np.abs(np.diag(hess)), initial=1.0)))
             radius *= 0.5
             history.append(f)
@@ -259,8 +271,8 @@ def newton_fd(
         f, g, hess, k = fd_derivatives(cost, x, scale, lo, hi)
         evals += k
         history.append(f)
-        if abs(f_old - f) <= tol * max(1.0, abs(f)) and float(np.linalg.norm(dz)) <= xtol:
-            reason, converged = "cost and step converged", True
+        if abs(f_old - f) <= tol * abs(f) or float(np.linalg.norm(dz)) <= xtol:
+            reason, converged = "cost or step converged", True
             break
     return OptimResult(x, f, f_init, it, evals, converged, reason, "newton", hess, _condition(hess), tuple(history))
 

@@ -69,6 +69,9 @@ SCENARIOS: dict[str, Scenario] = {
                  lambda sec, seed: Sine(10.0, 0.5), "none", 20.0),
         Scenario("chirp", "5 deg chirp sweeping 0.2 -> 5 Hz over the run, through the ~2 Hz resonance",
                  lambda sec, seed: Chirp(5.0, 0.2, 5.0, sec), "none", 30.0),
+        Scenario("calibration", "1.5 deg chirp sweeping 0.2 -> 5 Hz over the run with the potentiometer: "
+                 "the calibration motion (the pendulum's swing stays small, its linear model valid)",
+                 lambda sec, seed: Chirp(1.5, 0.2, 5.0, sec), "none", 10.0),
         Scenario("rider-lean", "band-limited random rider lean (0.03-0.6 Hz) up to +-40 deg, riding vibration",
                  lambda sec, seed: rider_lean(sec, seed), "ride", 60.0),
         Scenario("faults", "rider lean with 2 % frame loss, bad CRCs, counter jumps, garbage frames, "
