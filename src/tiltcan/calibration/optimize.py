@@ -49,8 +49,6 @@ from numpy.typing import ArrayLike, NDArray
 Cost = Callable[[NDArray[np.float64]], "float | NDArray[np.float64]"]
 Residuals = Callable[[NDArray[np.float64]], NDArray[np.float64]]
 
-import os
-_DEBUG = bool(os.environ.get("OPT_DEBUG"))
 SINGULAR_CONDITION = 1e10  # a scaled Hessian with cond above this is treated as singular
 
 
@@ -244,8 +242,6 @@ def newton_fd(
         ft = evaluate(cost, trials)
         evals += len(trials)
         best = int(np.argmin(ft))
-        if _DEBUG:
-            print("it", it, "f", f, "ft", ft, "pred", model_drop, "mu", mu, "radius", radius, "g", g)
         if not ft[best] < f:
             if ft[best] - f <= tol * abs(f):
                 reason, converged = "flat within tol: no step lowers the cost", True

@@ -1,0 +1,128 @@
+"""Issue 9, acceptance 1: `calibrate` on three simulated rigs unlike the defaults.
+
+The truth is each rig's file (tests/calibration/rigs/*.toml, read by `tiltcan simulate --rig`):
+its normalised damping C/(m g l_p), inertia I_p/(m g l_p) and lever l12/g. Every rig has
+Coulomb friction (absent from the estimators' model) and differs from the default rig
+and from the shipped parameters by 30 % or more in damping, inertia and lever.
+Everything runs through the CLI in-process: simulate -> calibrate -> --params -> process.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from tiltcan.cli import main
+from tiltcan.config import load_settings
+from tiltcan.estimation.settings import PendulumSettings
+from tiltcan.evaluation import decode_outputs, load_truth, score
+from tiltcan.logs.formats import read_frames
+from tiltcan.sim.logwriter import truth_path
+from tiltcan.sim.rig import Rig, load_rig
+
+RIGS_DIR = Path(__file__).parent / "rigs"
+RIGS = ("heavy-damped", "light-long", "stiff-low")
+FORMATS = {"heavy-damped": ".log", "light-long": ".asc", "stiff-low": ".blf"}  # any python-can format
+TOLERANCE = {"none": 0.05, "idle": 0.15}
+KEYS = ("damping", "inertia", "lever")
+
+
+def _truth(rig: Rig) -> dict[str, float]:
+    n = rig.normalised()
+    return {"damping": n["damping"], "inertia": n["inertia"], "lever": rig.l12 / rig.gravity}
+
+
+def _simulate(out: Path, rig: str, scenario: str, vibration: str, seed: int, seconds: float | None = None) -> Path:
+    argv = ["simulate", "--scenario", scenario, "--vibration", vibration, "--seed", str(seed),
+            "--rig", str(RIGS_DIR / f"{rig}.toml"), "-o", str(out), "--quiet"]
+    if seconds is not None:
+        argv += ["--seconds", str(seconds)]
+    assert main(argv) == 0
+    return out
+
+
+@pytest.mark.parametrize("rig", RIGS)
+def test_rigs_differ_from_the_defaults_by_30_percent(rig: str) -> None:
+    r = load_rig(RIGS_DIR / f"{rig}.toml")
+    assert r.coulomb > 0.0
+    truth = _truth(r)
+    default_rig = _truth(Rig())
+    shipped = PendulumSettings()
+    for key in KEYS:
+        assert abs(truth[key] / default_rig[key] - 1.0) >= 0.30, key
+        ship = getattr(shipped, key)
+        assert ship == 0.0 or abs(truth[key] / ship - 1.0) >= 0.30, key
+
+
+@pytest.fixture(scope="module")
+def calibrated(tmp_path_factory: pytest.TempPathFactory) -> dict[tuple[str, str], Path]:
+    """(rig, vibration) -> the params file calibrate wrote from a 10 s log."""
+    tmp = tmp_path_factory.mktemp("cal")
+    out = {}
+    for rig in RIGS:
+        for vib in TOLERANCE:
+            log = _simulate(tmp / f"{rig}-{vib}{FORMATS[rig]}", rig, "calibration", vib, seed=1, seconds=10.0)
+            params = tmp / f"{rig}-{vib}.toml"
+            assert main(["calibrate", str(log), "-o", str(params), "-q"]) == 0
+            out[(rig, vib)] = params
+    return out
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("vibration", list(TOLERANCE))
+@pytest.mark.parametrize("rig", RIGS)
+def test_fitted_pendulum_is_within_tolerance_of_the_rig(calibrated, rig: str, vibration: str) -> None:
+    truth = _truth(load_rig(RIGS_DIR / f"{rig}.toml"))
+    fitted = load_settings(params=calibrated[(rig, vibration)]).estimation.pendulum  # accepted as written
+    for key in KEYS:
+        err = getattr(fitted, key) / truth[key] - 1.0
+        assert abs(err) <= TOLERANCE[vibration], f"{rig} {vibration} {key}: {err:+.1%}"
+
+
+def _true_params(tmp: Path, rig: str) -> Path:
+    path = tmp / f"{rig}-true.toml"
+    path.write_text(load_rig(RIGS_DIR / f"{rig}.toml").params_toml())
+    return path
+
+
+def _tilt_rms(tmp: Path, log: Path, params: Path) -> float:
+    out = tmp / f"{log.stem}-{params.stem}-out.log"
+    assert main(["process", str(log), "-o", str(out), "--params", str(params), "-q"]) == 0
+    series, bad = decode_outputs(read_frames(out))
+    assert bad == 0
+    truth = load_truth(truth_path(log))
+    (s,) = score(series, truth, signals=["TiltAngle"])
+    assert s.coverage > 0.95
+    return s.rms
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("rig", RIGS)
+def test_tilt_after_calibration_is_within_10_percent_of_the_true_parameters(calibrated, tmp_path, rig: str) -> None:
+    """Fresh scenarios (other motions and seeds than the calibration log): TiltAngle's RMS
+    with the idle-vibration calibration vs with the rig's exact parameters."""
+    true = _true_params(tmp_path, rig)
+    for scenario, vib, seed in (("sigmoid-idle", "idle", 11), ("steps", "idle", 12)):
+        log = _simulate(tmp_path / f"{rig}-{scenario}.log", rig, scenario, vib, seed, seconds=8.0)
+        cal = _tilt_rms(tmp_path, log, calibrated[(rig, "idle")])
+        ref = _tilt_rms(tmp_path, log, true)
+        print(f"{rig} {scenario}: TiltAngle RMS calibrated {cal:.4f}, true {ref:.4f} deg")
+        assert cal <= 1.10 * ref, f"{rig} {scenario}: TiltAngle RMS {cal:.4f} vs {ref:.4f} deg with the truth"
+
+
+def test_params_file_records_provenance(calibrated) -> None:
+    import hashlib
+    import tomllib
+
+    params = calibrated[("stiff-low", "none")]
+    doc = tomllib.loads(params.read_text())
+    meta = doc["meta"]
+    log = params.parent / "stiff-low-none.blf"
+    assert meta["inputs"] == [{"name": log.name, "sha256": hashlib.sha256(log.read_bytes()).hexdigest(),
+                               "seconds": meta["inputs"][0]["seconds"]}]
+    assert meta["method"] == "newton" and meta["iterations"] > 0
+    assert meta["cost_after_deg"] < meta["cost_before_deg"]
+    assert set(meta["rms_before_deg"]) == set(meta["rms_after_deg"]) >= {"kalman", "alg1", "alg2", "alg3"}
+    assert meta["verdict"].startswith("identified")
+    assert meta["tiltcan_version"] and meta["date"]
