@@ -15,10 +15,14 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from tiltcan.errors import TiltcanError
 
 
 def _value(v: Any) -> str:
+    if isinstance(v, np.generic):
+        v = v.item()  # numpy scalars: their repr is not TOML
     if isinstance(v, bool):
         return "true" if v else "false"
     if isinstance(v, int):
