@@ -1,0 +1,57 @@
+"""`tiltcan calibrate` wall time on a 10 s log of three sensors (and the pot) at 1 kHz.
+
+    .venv/bin/python benchmarks/bench_calibrate.py [--runs N] [--method newton|scipy]
+
+Issue 9: target 2 s, bound 10 s. The log is the calibration motion (1.5 deg chirp
+0.2-5 Hz) with idle vibration on the default rig, every input at 1 kHz (the `bench`
+scenario's sensors), written as a candump .log; the time is the whole command in
+process (read + decode + fit of all groups + write), median of --runs runs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import tempfile
+import time
+from pathlib import Path
+
+TARGET_S = 2.0
+BOUND_S = 10.0
+
+
+def main(argv: list[str] | None = None) -> int:
+    from tiltcan.cli import main as tiltcan
+    from tiltcan.sim import simulate
+    from tiltcan.sim.logwriter import write_log
+    from tiltcan.sim.scenarios import SCENARIOS
+
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--runs", type=int, default=3)
+    ap.add_argument("--method", default="newton", choices=("newton", "scipy"))
+    args = ap.parse_args(argv)
+    with tempfile.TemporaryDirectory() as tmp:
+        log = Path(tmp) / "cal1k.log"
+        result = simulate("calibration", 10.0, "idle", 1, sensors=SCENARIOS["bench"].sensors)
+        summary = write_log(result, log, truth=False)
+        times = []
+        for i in range(args.runs):
+            t0 = time.perf_counter()
+            rc = tiltcan(["calibrate", str(log), "-o", str(Path(tmp) / f"p{i}.toml"), "--method", args.method, "-q"])
+            times.append(time.perf_counter() - t0)
+            if rc != 0:
+                print(f"calibrate failed (exit {rc})")
+                return 1
+        cpu0 = time.process_time()
+        tiltcan(["calibrate", str(log), "-o", str(Path(tmp) / "cpu.toml"), "--method", args.method, "-q"])
+        cpu = time.process_time() - cpu0
+    med = statistics.median(times)
+    verdict = "meets target" if med <= TARGET_S else ("within bound" if med <= BOUND_S else "OVER BOUND")
+    print(f"calibrate --method {args.method}: 10 s log, {summary.total} frames (3 sensors + pot at 1 kHz): "
+          f"median {med:.2f} s wall of {args.runs} runs (min {min(times):.2f}, max {max(times):.2f}), "
+          f"{cpu:.2f} s CPU; target {TARGET_S:g} s, bound {BOUND_S:g} s: {verdict}")
+    return 0 if med <= BOUND_S else 1
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
