@@ -167,3 +167,29 @@ def test_batch_seam_equals_the_streaming_bank(tmp_path) -> None:
     ok = np.isfinite(a)
     assert ok.mean() > 0.8
     np.testing.assert_allclose(a[ok], b[ok], atol=1e-9, rtol=0)
+
+
+def test_a_log_without_resonance_content_is_refused(tmp_path, capsys) -> None:
+    """A 0.5 Hz sine barely swings the pendulum (f_n ~2 Hz): fitted freely it lands 80-380 %
+    off, with a Hessian condition (632) no worse than a good log's. Refused on excitation."""
+    log = tmp_path / "sine.log"
+    write_log(simulate("sine", 10.0, "none", 1), log, truth=False)
+    out = tmp_path / "p.toml"
+    rc, err = _run(["calibrate", str(log), "-o", str(out), "--fit", "pendulum"], capsys)
+    _refused(rc, err, out, "resonance", "record")
+
+
+def test_a_single_slow_step_is_flagged_weak(tmp_path, capsys) -> None:
+    """One sigmoid step (0.66 s rise) puts 3 % of the rate's power near the resonance:
+    written, but the verdict and a warning say so."""
+    import tomllib
+
+    log = tmp_path / "sig.log"
+    write_log(simulate("sigmoid", 8.0, "none", 1), log, truth=False)
+    out = tmp_path / "p.toml"
+    rc, err = _run(["calibrate", str(log), "-o", str(out), "--fit", "pendulum"], capsys)
+    assert rc == 0, err
+    meta = tomllib.loads(out.read_text())["meta"]
+    assert meta["verdict"].startswith("weakly identified")
+    assert 0.01 <= meta["resonance_excitation"] < 0.05
+    assert "warning: weakly identified" in err

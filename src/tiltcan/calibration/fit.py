@@ -57,6 +57,33 @@ MOTION_HINT = ("record 10 s or more of tilt motion with the potentiometer connec
                "of 10 deg or more")
 
 
+# resonance excitation: the share of the tilt rate's power below 2 f_n that lies within
+# [0.5 f_n, 2 f_n] (f_n from the fitted inertia). Inertia and lever act on the pendulum
+# only near and above its resonance. Measured (3 rigs, 10 s): calibration/chirp 0.996-1.0,
+# steps 0.027-0.20 (fits 4-6 % off), sigmoid 0.012-0.10 (13-23 % off), 0.5 Hz sine and
+# rider lean 0.000 (80-380 % off).
+REFUSE_EXCITATION = 0.01
+WEAK_EXCITATION = 0.05
+
+
+def resonance_excitation(segs: Sequence[Segment], inertia: float) -> tuple[float, float]:
+    """(f_n in Hz, the share of GyroRate power below 2 f_n within [0.5 f_n, 2 f_n])."""
+    fn = 1.0 / (2.0 * np.pi * np.sqrt(max(inertia, 1e-12)))  # L psi_dd + psi: omega_n = 1/sqrt(L)
+    band = low = 0.0
+    for seg in segs:
+        t, g = seg.gyro_t, seg.gyro
+        if t.size < 16:
+            continue
+        dt = float(np.median(np.diff(t)))
+        x = np.interp(t[0] + dt * np.arange(t.size), t, g)
+        x = (x - x.mean()) * np.hanning(x.size)
+        p = np.abs(np.fft.rfft(x)) ** 2
+        f = np.fft.rfftfreq(x.size, dt)
+        band += float(p[(f >= 0.5 * fn) & (f <= 2.0 * fn)].sum())
+        low += float(p[f <= 2.0 * fn].sum())
+    return fn, band / low if low > 0 else 0.0
+
+
 @dataclass(frozen=True)
 class Stage:
     group: str
@@ -75,6 +102,8 @@ class Calibration:
     stages: list[Stage] = field(default_factory=list)
     rms_before: dict[str, float] = field(default_factory=dict)
     rms_after: dict[str, float] = field(default_factory=dict)
+    natural_hz: float = float("nan")
+    excitation: float = float("nan")  # see resonance_excitation
 
     @property
     def iterations(self) -> int:
@@ -175,6 +204,12 @@ def calibrate(segs: Sequence[Segment], initial: EstimationSettings, method: str 
         p = s.pendulum
         s, stage = _minimise(method, segs, s, _PENDULUM, (p.damping, p.inertia, p.lever), "model", "pendulum")
         cal.stages.append(stage)
+        cal.natural_hz, cal.excitation = resonance_excitation(segs, s.pendulum.inertia)
+        if cal.excitation < REFUSE_EXCITATION:
+            raise CalibrationError(
+                f"too little motion near the pendulum's resonance to identify inertia and lever (f_n "
+                f"{cal.natural_hz:.2f} Hz; {cal.excitation:.1%} of the tilt rate's power below 2 f_n lies in "
+                f"0.5-2 f_n, need {REFUSE_EXCITATION:.0%}); {MOTION_HINT}")
     if "differentiator" in groups:
         s, stage = _grid_differentiator(segs, s)
         cal.stages.append(stage)

@@ -9,15 +9,16 @@ from typing import Any
 
 from tiltcan import __version__
 from tiltcan.calibration.data import Segment
-from tiltcan.calibration.fit import Calibration
+from tiltcan.calibration.fit import MOTION_HINT, WEAK_EXCITATION, Calibration
 from tiltcan.calibration.zero import Zero
+
 
 
 def _now() -> str:
     return _dt.datetime.now(_dt.timezone.utc).replace(microsecond=0).isoformat()
 
 
-def _verdict(cal: Calibration) -> str:
+def verdict(cal: Calibration) -> str:
     parts = []
     for s in cal.stages:
         if s.result is None:
@@ -26,7 +27,12 @@ def _verdict(cal: Calibration) -> str:
         state = "converged" if s.result.converged else f"not converged ({s.result.reason})"
         parts.append(f"{s.group}: {state}, Hessian condition {s.result.condition:.3g}")
     ok = all(s.result is None or s.result.converged for s in cal.stages)
-    return ("identified" if ok else "usable, check the log") + ": " + "; ".join(parts)
+    if cal.excitation < WEAK_EXCITATION:  # nan (pendulum not fitted) compares False
+        head = (f"weakly identified (resonance excitation {cal.excitation:.1%} < {WEAK_EXCITATION:.0%} "
+                f"at f_n {cal.natural_hz:.2f} Hz; {MOTION_HINT})")
+    else:
+        head = "identified" if ok else "usable, check the log"
+    return head + ": " + "; ".join(parts)
 
 
 def params_document(cal: Calibration, segs: Sequence[Segment], groups: Sequence[str]) -> tuple[dict[str, Any], str]:
@@ -57,7 +63,9 @@ def params_document(cal: Calibration, segs: Sequence[Segment], groups: Sequence[
         "cost": "eq. 23: RMS(theta_est - PotAngle), deg, after the first second of each log",
         "cost_before_deg": first.before if first else 0.0,
         "cost_after_deg": first.after if first else 0.0,
-        "verdict": _verdict(cal),
+        "verdict": verdict(cal),
+        "natural_frequency_hz": cal.natural_hz,
+        "resonance_excitation": cal.excitation,
         "rms_before_deg": dict(cal.rms_before),
         "rms_after_deg": dict(cal.rms_after),
         "stages": stages,

@@ -64,6 +64,8 @@ def _fit(args: argparse.Namespace) -> int:
     write_params(args.output, doc, header)
     if not args.quiet:
         _summary(cal, args.output)
+    if doc["meta"]["verdict"].startswith("weakly"):
+        print(f"tiltcan calibrate: warning: {doc['meta']['verdict']}", file=sys.stderr)
     return 0
 
 
