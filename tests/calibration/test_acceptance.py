@@ -126,3 +126,24 @@ def test_params_file_records_provenance(calibrated) -> None:
     assert set(meta["rms_before_deg"]) == set(meta["rms_after_deg"]) >= {"kalman", "alg1", "alg2", "alg3"}
     assert meta["verdict"].startswith("identified")
     assert meta["tiltcan_version"] and meta["date"]
+
+
+AGREE = 1e-3  # Newton and scipy: fitted parameters and eq. 23 within 0.1 % (measured <= 0.03 %)
+
+
+@pytest.mark.slow
+def test_newton_and_scipy_reach_the_same_minimum(tmp_path) -> None:
+    """Acceptance 2 on a real calibration: the same log, both methods, from the defaults."""
+    from tiltcan.calibration.data import read_segment
+    from tiltcan.calibration.fit import calibrate
+    from tiltcan.estimation.settings import EstimationSettings
+
+    log = _simulate(tmp_path / "hd.log", "heavy-damped", "calibration", "none", seed=1, seconds=10.0)
+    seg = read_segment(log)
+    a = calibrate([seg], EstimationSettings(), "newton", ["pendulum"])
+    b = calibrate([seg], EstimationSettings(), "scipy", ["pendulum"])
+    assert a.stages[0].result.converged and b.stages[0].result.converged
+    for key in KEYS:
+        va, vb = getattr(a.settings.pendulum, key), getattr(b.settings.pendulum, key)
+        assert abs(va / vb - 1.0) <= AGREE, key
+    assert abs(a.stages[0].after / b.stages[0].after - 1.0) <= AGREE
