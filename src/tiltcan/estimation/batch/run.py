@@ -73,13 +73,10 @@ class BatchBank:
     def __init__(self, inputs: BatchInputs) -> None:
         self.inputs = inputs
         pm, gm, am = inputs.masks()
-        kind, index = inputs.kind, inputs.index
-        used = np.zeros(kind.size, dtype=bool)
-        for code, mask in ((PENDULUM, pm), (GYRO, gm), (ACCEL, am)):
-            sel = kind == code
-            used[sel] = mask[index[sel]]
-        self.used = used
-        self.t = inputs.event_t()
+        kind = inputs.kind
+        rows = inputs.flat_rows()
+        self.used = used = np.concatenate([pm, gm, am, np.zeros(inputs.other_t.size, dtype=bool)])[rows]
+        self.t = np.concatenate([inputs.pendulum_t, inputs.gyro_t, inputs.accel_t, inputs.other_t])[rows]
         self.p_t, self.p_phi = inputs.pendulum_t[pm], inputs.pendulum_deg[pm]
         self.g_t, self.g_r = inputs.gyro_t[gm], inputs.gyro_dps[gm]
         self.a_theta = np.arctan2(inputs.accel_x[am], inputs.accel_y[am]) * RAD  # eq. 1
@@ -123,8 +120,8 @@ class BatchBank:
         y, gy = self._cached(("pre", d.prefilter_hz, d.prefilter_order, gap), lambda: (
             prefilter(self.p_t, self.p_phi, restart, d.prefilter_hz, d.prefilter_order),
             prefilter(self.g_t, self.g_r, grestart, d.prefilter_hz, d.prefilter_order)))
-        ts = self._cached(("tsum", max(3, int(d.window))), lambda: time_sums(self.p_t, d.window))
-        phi_d, phi_dd = local_quadratic(ts, y, pos, d.window)
+        ts = self._cached(("tsum", max(3, int(d.window)), gap), lambda: time_sums(self.p_t, pos, d.window))
+        phi_d, phi_dd = local_quadratic(ts, y, self.p_t.size)
         g_d = take(window_slope(self.g_t, gy, gpos, d.window), self.p_gyro)
         alive = (self.p_t - self._p_gyro_t) <= gap
         full = ~np.isnan(phi_dd)
@@ -290,6 +287,9 @@ class BatchBank:
         src = {name: src[name] for name in VALUES if name in src}
         if s.output_filter.enabled:
             src.update(self._filtered(s, src))
+        off = float(getattr(s, "mount_offset", 0.0))  # the mounting zero (issue 9's calibrate --zero)
+        if off:  # EstimatorBank.estimates subtracts it from every angle it reports
+            src.update({n: (src[n][0] - off, src[n][1]) for n in ANGLES if n in src})
         clip_event = np.zeros(self.t.size, dtype=bool)
         clip_event[self.p_event] = closed["clipped"]
         return BatchResult(self.t, src, clip_event, (a3.k, a3.l, a3.m, a3.n))
