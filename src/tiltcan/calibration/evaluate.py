@@ -99,10 +99,10 @@ def _run_many(seg: Segment, settings: Sequence[EstimationSettings], names: Seque
     Shape (m, len(names), pot samples)."""
     bank, ticks = _batch_bank(seg)
     out = np.empty((len(settings), len(names), ticks.size))
-    for i, (s, res) in enumerate(zip(settings, bank.run_many(settings, tuple(names)))):
+    for i, res in enumerate(bank.run_many(settings, tuple(names))):
         at = res.at_ticks(ticks, tuple(names))
         for j, n in enumerate(names):
-            out[i, j] = at[n] - s.mount_offset  # the bank's estimates() subtracts it too
+            out[i, j] = at[n]  # mount_offset already subtracted, as EstimatorBank.estimates does
     return out
 
 
