@@ -46,7 +46,7 @@ def with_values(settings: EstimationSettings, keys: Sequence[str], values: Seque
 
 
 @lru_cache(maxsize=8)
-def _events(seg: Segment) -> tuple[tuple[int, float, float, float], ...]:
+def events(seg: Segment) -> tuple[tuple[int, float, float, float], ...]:
     """All samples of ``seg`` in time order as (kind, t, a, b); kind 0 pendulum, 1 gyro,
     2 accel, 3 pot (a = index of the pot sample). Ties keep the sensors' order."""
     parts = [
@@ -67,7 +67,7 @@ def _run_one(seg: Segment, settings: EstimationSettings, names: Sequence[str]) -
     bank = EstimatorBank(settings)
     out = np.full((len(names), seg.pot_t.size), np.nan)
     on_p, on_g, on_a, est = bank.on_pendulum, bank.on_gyro, bank.on_accel, bank.estimates
-    for kind, t, a, b in _events(seg):
+    for kind, t, a, b in events(seg):
         if kind == 0:
             on_p(t, a)
         elif kind == 1:

@@ -21,7 +21,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from tiltcan.calibration.data import CalibrationError, Segment
-from tiltcan.calibration.evaluate import _events
+from tiltcan.calibration.evaluate import events
 from tiltcan.estimation.bank import EstimatorBank
 from tiltcan.estimation.settings import EstimationSettings
 
@@ -83,7 +83,7 @@ def mounting_zero(seg: Segment, settings: EstimationSettings, angle: float = 0.0
     name = s.primary
     ts: list[float] = []
     vs: list[float] = []
-    for kind, t, a, b in _events(seg):
+    for kind, t, a, b in events(seg):
         if kind == 0:
             bank.on_pendulum(t, a)
         elif kind == 1:
