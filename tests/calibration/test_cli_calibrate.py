@@ -193,3 +193,28 @@ def test_a_single_slow_step_is_flagged_weak(tmp_path, capsys) -> None:
     assert meta["verdict"].startswith("weakly identified")
     assert 0.01 <= meta["resonance_excitation"] < 0.05
     assert "warning: weakly identified" in err
+
+
+def test_several_logs_are_fitted_together(tmp_path, capsys) -> None:
+    import hashlib
+    import tomllib
+
+    logs = []
+    for i, fmt in enumerate((".log", ".csv")):
+        log = tmp_path / f"part{i}{fmt}"
+        write_log(simulate("calibration", 5.0, "none", 10 + i), log, truth=False)
+        logs.append(log)
+    out = tmp_path / "p.toml"
+    rc, err = _run(["calibrate", *map(str, logs), "-o", str(out), "--method", "scipy", "--fit", "pendulum"], capsys)
+    assert rc == 0, err
+    meta = tomllib.loads(out.read_text())["meta"]
+    assert [(x["name"], x["sha256"]) for x in meta["inputs"]] == [
+        (p.name, hashlib.sha256(p.read_bytes()).hexdigest()) for p in logs]
+    assert meta["method"] == "scipy"
+    from tiltcan.sim.rig import Rig
+
+    rig = Rig()  # the simulator's default rig (config/rig.toml): the truth
+    truth = dict(rig.normalised(), lever=rig.l12 / rig.gravity)
+    fitted = load_settings(params=out).estimation.pendulum
+    for key, value in truth.items():
+        assert abs(getattr(fitted, key) / value - 1.0) < 0.05, key
