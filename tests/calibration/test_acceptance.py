@@ -147,3 +147,22 @@ def test_newton_and_scipy_reach_the_same_minimum(tmp_path) -> None:
         va, vb = getattr(a.settings.pendulum, key), getattr(b.settings.pendulum, key)
         assert abs(va / vb - 1.0) <= AGREE, key
     assert abs(a.stages[0].after / b.stages[0].after - 1.0) <= AGREE
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("rig", ["light-long"])
+def test_fitting_the_kalman_noise_helps_on_fresh_runs(tmp_path, rig: str) -> None:
+    """The opt-in `kalman` group is kept only when the held-out blocks of the calibration log
+    improve; on light-long it must also lower TiltAngle's error on runs it never saw. (Not on
+    every rig: heavy-damped's sigmoid-idle gets 11 % worse, so it is not a default group;
+    docs/estimators.md has the table.)"""
+    log = _simulate(tmp_path / f"{rig}-cal.log", rig, "calibration", "idle", seed=1, seconds=10.0)
+    without, with_ = tmp_path / "p.toml", tmp_path / "pk.toml"
+    assert main(["calibrate", str(log), "-o", str(without), "--fit", "pendulum", "-q"]) == 0
+    assert main(["calibrate", str(log), "-o", str(with_), "--fit", "pendulum,kalman", "-q"]) == 0
+    assert load_settings(params=with_).estimation.kalman != load_settings(params=without).estimation.kalman
+    for scenario, seed in (("sigmoid-idle", 31), ("rider-lean", 32)):
+        fresh = _simulate(tmp_path / f"{rig}-{scenario}.log", rig, scenario, "idle", seed, seconds=8.0)
+        a, b = _tilt_rms(tmp_path, fresh, without), _tilt_rms(tmp_path, fresh, with_)
+        print(f"{rig} {scenario}: TiltAngle RMS {a:.4f} -> {b:.4f} deg with the Kalman noise fitted")
+        assert b < a

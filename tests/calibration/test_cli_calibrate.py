@@ -68,8 +68,8 @@ def test_refuses_an_unknown_fit_group_and_a_missing_file(tmp_path, capsys) -> No
     _refused(rc, err, out, "no such file")
     log = tmp_path / "s.log"
     write_log(simulate("calibration", 4.0, "none", 0), log, truth=False)
-    rc, err = _run(["calibrate", str(log), "-o", str(out), "--fit", "pendulum,kalman"], capsys)
-    _refused(rc, err, out, "kalman")
+    rc, err = _run(["calibrate", str(log), "-o", str(out), "--fit", "pendulum,gains"], capsys)
+    _refused(rc, err, out, "gains")
 
 
 def test_refuses_parameters_the_log_cannot_identify() -> None:

@@ -111,21 +111,32 @@ def estimate(seg: Segment, settings: Sequence[EstimationSettings], names: Sequen
     return _run_many(seg, list(settings), list(names))
 
 
-def scored(seg: Segment) -> NDArray[np.bool_]:
-    """The pot samples that count (after the settling time)."""
-    return seg.pot_t >= seg.pot_t[0] + SETTLE_S if seg.pot_t.size else np.zeros(0, dtype=bool)
+HOLDOUT_BLOCK_S = 0.5  # held-out checks: alternate 0.5 s blocks (a log's spectrum moves over time)
+
+
+def scored(seg: Segment, part: str = "all") -> NDArray[np.bool_]:
+    """The pot samples that count (after the settling time): ``all``, or ``fit`` / ``holdout``,
+    the even / odd 0.5 s blocks of that span (both see every part of a sweep)."""
+    if not seg.pot_t.size:
+        return np.zeros(0, dtype=bool)
+    t0 = seg.pot_t[0] + SETTLE_S
+    keep = seg.pot_t >= t0
+    if part == "all":
+        return keep
+    odd = (np.floor((seg.pot_t - t0) / HOLDOUT_BLOCK_S).astype(np.int64) % 2) == 1
+    return keep & (odd if part == "holdout" else ~odd)
 
 
 def rms_errors(segs: Sequence[Segment], settings: Sequence[EstimationSettings], names: Sequence[str],
-               min_coverage: float = 0.9) -> Array:
+               min_coverage: float = 0.9, part: str = "all") -> Array:
     """Eq. 23 per settings and estimator: RMS(theta_est - PotAngle) over every log's scored
-    samples, shape (m, len(names)). An estimator with a value on fewer than
-    ``min_coverage`` of them scores +inf."""
+    samples (``part``: see :func:`scored`), shape (m, len(names)). An estimator with a value
+    on fewer than ``min_coverage`` of them scores +inf."""
     sq = np.zeros((len(settings), len(names)))
     count = np.zeros((len(settings), len(names)))
     total = 0
     for seg in segs:
-        keep = scored(seg)
+        keep = scored(seg, part)
         est = estimate(seg, settings, names)[:, :, keep]
         err = est - seg.pot[keep]
         ok = np.isfinite(err)

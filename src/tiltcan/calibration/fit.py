@@ -10,6 +10,9 @@ phi twice. Groups, fitted in this order:
 ``differentiator``
     window and prefilter cut-off of Algorithms 1-3 (discrete: a grid search) on
     Algorithm 2's error with the pendulum parameters just fitted;
+``kalman`` (opt-in)
+    the Kalman filter's measurement and gyro noise on its own error over the even 0.5 s
+    blocks of each log, kept only if the odd (held-out) blocks improve too;
 ``alg3``
     Algorithm 3's K, L, M, N on Algorithm 3's error, started from the exact
     coefficients for the fitted pendulum (damping, inertia, lever - inertia, 0).
@@ -32,7 +35,8 @@ from tiltcan.calibration.evaluate import rms_errors, with_values
 from tiltcan.calibration.optimize import OptimResult, newton_fd, scipy_fit
 from tiltcan.estimation.settings import EstimationSettings
 
-GROUPS = ("pendulum", "differentiator", "alg3")
+GROUPS = ("pendulum", "differentiator", "kalman", "alg3")  # the order they are fitted in
+DEFAULT_GROUPS = ("pendulum", "differentiator", "alg3")  # kalman is opt-in (docs/estimators.md)
 METHODS = ("newton", "scipy")
 REPORTED = ("accel", "pendulum", "alg1", "alg2", "alg3", "model", "kalman")  # RMS before/after
 
@@ -45,6 +49,9 @@ _ALG3 = (("alg3.k", -1.0, 1.0, 1e-4), ("alg3.l", -0.1, 0.1, 2e-5), ("alg3.m", -0
 # Newton stops when the mean square error changes by less than this, relative: below it the
 # finite-difference gradient is at the cost's numerical noise (measured: ~1e-6 on a 10 s log)
 NEWTON_TOL = 1e-5
+# Kalman noise (fitted in log space; TiltAngle's error) on the even 0.5 s blocks of each log:
+# kept only if it also lowers the error on the odd (held-out) blocks, which the fit did not see
+_KALMAN = (("kalman.measurement_noise", 0.01, 20.0, 0.05), ("kalman.gyro_noise", 1e-3, 10.0, 0.05))
 WINDOWS = (8, 12, 16, 24, 32)
 PREFILTERS_HZ = (0.0, 4.0, 6.0, 10.0, 15.0)
 
@@ -138,10 +145,11 @@ def check_observable(segs: Sequence[Segment]) -> None:
                                f"{MIN_SCORED_SAMPLES}); {MOTION_HINT}")
 
 
-def _mse_cost(segs: Sequence[Segment], base: EstimationSettings, keys: Sequence[str], name: str):
+def _mse_cost(segs: Sequence[Segment], base: EstimationSettings, keys: Sequence[str], name: str,
+              log_space: bool = False, part: str = "all"):
     def cost(p: NDArray[np.float64]) -> NDArray[np.float64]:
-        pts = np.atleast_2d(p)
-        rms = rms_errors(segs, [with_values(base, keys, row) for row in pts], [name])[:, 0]
+        pts = np.exp(np.atleast_2d(p)) if log_space else np.atleast_2d(p)
+        rms = rms_errors(segs, [with_values(base, keys, row) for row in pts], [name], part=part)[:, 0]
         return rms * rms  # eq. 23, squared (module docstring)
     return cost
 
@@ -187,8 +195,28 @@ def _grid_differentiator(segs: Sequence[Segment], base: EstimationSettings) -> t
     return best, Stage("differentiator", keys, float(rms[0]), float(min(rms[0], rms[1 + i])), None, len(rms))
 
 
+def _fit_kalman(method: str, segs: Sequence[Segment], base: EstimationSettings) -> tuple[EstimationSettings, Stage]:
+    """Measurement and gyro noise on the Kalman filter's error over the even 0.5 s blocks of each
+    log; kept only if the held-out odd blocks improve too."""
+    keys = tuple(k[0] for k in _KALMAN)
+    lo = np.log([k[1] for k in _KALMAN])
+    hi = np.log([k[2] for k in _KALMAN])
+    dp = np.array([k[3] for k in _KALMAN])
+    x0 = np.clip(np.log([base.kalman.measurement_noise, base.kalman.gyro_noise]), lo, hi)
+    cost = _mse_cost(segs, base, keys, "kalman", log_space=True, part="fit")
+    if method == "newton":
+        res = newton_fd(cost, x0, lo, hi, dp=dp, max_iter=40, tol=NEWTON_TOL, xtol=0.05)
+    else:
+        res = scipy_fit(cost, x0, lo, hi, dp=dp, max_iter=100, tol=1e-10)
+    fitted = with_values(base, keys, np.exp(res.x))
+    held = rms_errors(segs, [base, fitted], ["kalman"], part="holdout")[:, 0]
+    keep = bool(held[1] < held[0] and res.cost <= res.initial_cost)
+    stage = Stage("kalman", keys, float(held[0]), float(held[1] if keep else held[0]), res, res.evaluations)
+    return (fitted if keep else base), stage
+
+
 def calibrate(segs: Sequence[Segment], initial: EstimationSettings, method: str = "newton",
-              groups: Sequence[str] = GROUPS) -> Calibration:
+              groups: Sequence[str] = DEFAULT_GROUPS) -> Calibration:
     """Fit ``groups`` (in the order of :data:`GROUPS`) starting from ``initial``."""
     if method not in METHODS:
         raise CalibrationError(f"unknown method {method!r} (choose from: {', '.join(METHODS)})")
@@ -212,6 +240,9 @@ def calibrate(segs: Sequence[Segment], initial: EstimationSettings, method: str 
                 f"0.5-2 f_n, need {REFUSE_EXCITATION:.0%}); {MOTION_HINT}")
     if "differentiator" in groups:
         s, stage = _grid_differentiator(segs, s)
+        cal.stages.append(stage)
+    if "kalman" in groups:
+        s, stage = _fit_kalman(method, segs, s)
         cal.stages.append(stage)
     if "alg3" in groups:
         p = s.pendulum

@@ -46,7 +46,9 @@ def params_document(cal: Calibration, segs: Sequence[Segment], groups: Sequence[
             "iterations": st.result.iterations if st.result else 0,
             "evaluations": st.evaluations,
             "converged": bool(st.result.converged) if st.result else True,
-            "reason": st.result.reason if st.result else "grid search",
+            "reason": (st.result.reason if st.result else "grid search") + (
+                "; RMS on the held-out odd 0.5 s blocks, " + ("kept" if st.after < st.before else "not kept")
+                if st.group == "kalman" else ""),
             "hessian_condition": float(st.result.condition) if st.result else 0.0,
         }
         for st in cal.stages
@@ -76,6 +78,8 @@ def params_document(cal: Calibration, segs: Sequence[Segment], groups: Sequence[
         est["pendulum"] = {"damping": s.pendulum.damping, "inertia": s.pendulum.inertia, "lever": s.pendulum.lever}
     if "differentiator" in groups:
         est["differentiator"] = {"window": s.differentiator.window, "prefilter_hz": s.differentiator.prefilter_hz}
+    if "kalman" in groups and s.kalman != cal.initial.kalman:  # kept: the held-out part improved
+        est["kalman"] = {"measurement_noise": s.kalman.measurement_noise, "gyro_noise": s.kalman.gyro_noise}
     if "alg3" in groups:
         est["alg3"] = {"k": s.alg3.k, "l": s.alg3.l, "m": s.alg3.m, "n": s.alg3.n}
     if s.mount_offset:

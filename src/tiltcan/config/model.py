@@ -17,4 +17,5 @@ class Settings:
 
 
 # What a parameter file (calibrated parameters) may set, besides ``[meta]``.
-PARAMS_TABLES = ("estimation.pendulum", "estimation.alg3", "estimation.differentiator", "estimation.mount_offset")
+PARAMS_TABLES = ("estimation.pendulum", "estimation.alg3", "estimation.differentiator", "estimation.mount_offset",
+                 "estimation.kalman")
