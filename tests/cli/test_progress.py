@@ -83,3 +83,15 @@ def test_simulate_process_evaluate_draw_nothing_in_pipes_or_quiet(sim_log, tmp_p
     assert rc == 0 and err == ""
     rc, _, err = stderr_on_pty(tiltcan("evaluate", "--quiet", str(out), "--truth", f"{sim_log}.truth.npz"))
     assert rc == 0 and err == ""
+
+
+def test_calibrate_shows_its_stages_on_a_terminal_and_nothing_when_piped(tmp_path):
+    log = tmp_path / "cal.log"
+    r = piped(tiltcan("simulate", "--scenario", "calibration", "--seconds", "6", "-o", str(log)))
+    assert r.returncode == 0, r.stderr
+    rc, _, err = stderr_on_pty(tiltcan("calibrate", str(log), "-o", str(tmp_path / "p.toml")))
+    assert rc == 0 and "calibrating" in err and BAR_CHAR in err, err
+    r = piped(tiltcan("calibrate", str(log), "-o", str(tmp_path / "q.toml")))
+    assert r.returncode == 0 and ESC not in r.stderr and "calibrating" not in r.stderr, r.stderr
+    rc, _, err = stderr_on_pty(tiltcan("calibrate", "--quiet", str(log), "-o", str(tmp_path / "r.toml")))
+    assert rc == 0 and "calibrating" not in err and BAR_CHAR not in err, err

@@ -24,7 +24,7 @@ poor at any practical dp, while the mean square is close to a quadratic.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -216,8 +216,13 @@ def _fit_kalman(method: str, segs: Sequence[Segment], base: EstimationSettings) 
 
 
 def calibrate(segs: Sequence[Segment], initial: EstimationSettings, method: str = "newton",
-              groups: Sequence[str] = DEFAULT_GROUPS) -> Calibration:
-    """Fit ``groups`` (in the order of :data:`GROUPS`) starting from ``initial``."""
+              groups: Sequence[str] = DEFAULT_GROUPS,
+              on_stage: Callable[[str], None] | None = None) -> Calibration:
+    """Fit ``groups`` (in the order of :data:`GROUPS`) starting from ``initial``.
+
+    ``on_stage(name)`` is called as each group's fit starts (for a progress bar).
+    """
+    stage_started = on_stage or (lambda name: None)
     if method not in METHODS:
         raise CalibrationError(f"unknown method {method!r} (choose from: {', '.join(METHODS)})")
     unknown = [g for g in groups if g not in GROUPS]
@@ -229,6 +234,7 @@ def calibrate(segs: Sequence[Segment], initial: EstimationSettings, method: str 
     cal.rms_before = dict(zip(REPORTED, map(float, before)))
     s = initial
     if "pendulum" in groups:
+        stage_started("pendulum")
         p = s.pendulum
         s, stage = _minimise(method, segs, s, _PENDULUM, (p.damping, p.inertia, p.lever), "model", "pendulum")
         cal.stages.append(stage)
@@ -239,12 +245,15 @@ def calibrate(segs: Sequence[Segment], initial: EstimationSettings, method: str 
                 f"{cal.natural_hz:.2f} Hz; {cal.excitation:.1%} of the tilt rate's power below 2 f_n lies in "
                 f"0.5-2 f_n, need {REFUSE_EXCITATION:.0%}); {MOTION_HINT}")
     if "differentiator" in groups:
+        stage_started("differentiator")
         s, stage = _grid_differentiator(segs, s)
         cal.stages.append(stage)
     if "kalman" in groups:
+        stage_started("kalman")
         s, stage = _fit_kalman(method, segs, s)
         cal.stages.append(stage)
     if "alg3" in groups:
+        stage_started("alg3")
         p = s.pendulum
         start = (p.damping, p.inertia, p.lever - p.inertia, 0.0) if "pendulum" in groups else (
             s.alg3.k, s.alg3.l, s.alg3.m, s.alg3.n)

@@ -32,7 +32,7 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:  # type: igno
     parser.add_argument("--zero", type=Path, metavar="LOG", help="set the mounting zero from a rest log instead")
     parser.add_argument("--angle", type=float, default=0.0, metavar="DEG",
                         help="the known angle of the --zero log, deg (default: 0, level)")
-    parser.add_argument("-q", "--quiet", action="store_true", help="no summary on stderr")
+    parser.add_argument("-q", "--quiet", action="store_true", help="no progress bar and no summary on stderr")
     add_settings_options(parser)
     parser.set_defaults(func=_do_calibrate)
 
@@ -57,11 +57,20 @@ def _fit(args: argparse.Namespace) -> int:
     from tiltcan.calibration.fit import calibrate
     from tiltcan.calibration.report import params_document
     from tiltcan.calibration.paramsfile import write_params
+    from tiltcan.cli.progress import bar
 
     settings = settings_from_args(args)
     groups = [g.strip() for g in args.fit.split(",") if g.strip()]
-    segs = [read_segment(p) for p in args.inputs]
-    cal = calibrate(segs, settings.estimation, args.method, groups)
+    with bar("calibrating: reading logs", total=len(args.inputs) + len(groups), quiet=args.quiet) as advance:
+        segs = []
+        for p in args.inputs:
+            segs.append(read_segment(p))
+            advance(1)
+
+        def on_stage(name: str) -> None:
+            advance(completed=len(segs) + groups.index(name), description=f"calibrating: fitting {name}")
+
+        cal = calibrate(segs, settings.estimation, args.method, groups, on_stage=on_stage)
     doc, header = params_document(cal, segs, groups)
     write_params(args.output, doc, header)
     if not args.quiet:
