@@ -5,6 +5,7 @@ from dataclasses import dataclass, field
 from tiltcan.estimation.settings import EstimationSettings
 from tiltcan.live.settings import BusSettings, DaemonSettings
 from tiltcan.pipeline.settings import InputsSettings, OutputsSettings
+from tiltcan.supervision.settings import SupervisionSettings
 
 
 @dataclass(frozen=True)
@@ -14,6 +15,7 @@ class Settings:
     inputs: InputsSettings = field(default_factory=InputsSettings)
     outputs: OutputsSettings = field(default_factory=OutputsSettings)
     estimation: EstimationSettings = field(default_factory=EstimationSettings)
+    supervision: SupervisionSettings = field(default_factory=SupervisionSettings)
 
 
 # What a parameter file (calibrated parameters) may set, besides ``[meta]``.

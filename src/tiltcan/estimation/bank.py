@@ -99,6 +99,7 @@ class EstimatorBank:
         self._apply(settings)
         self.supervision_updates = 0
         self.supervision_cost = _NAN
+        self.recorder = None  # live supervision's window (tiltcan.supervision.window.Recorder)
 
     # -- configuration ------------------------------------------------------------
 
@@ -170,6 +171,8 @@ class EstimatorBank:
                 alg[1], c2 = alg2(phi_deg, phi_d, phi_dd, g_d, self._damping, self._inertia, self._lever)
                 rate = gch.g - self._kalman.bias_or_zero
                 alg[2], c3 = alg3(phi_deg, phi_d, phi_dd, g_d, rate, self._k, self._l, self._m, self._n)
+                if self.recorder is not None:
+                    self.recorder.on_pendulum(t, phi_deg, phi_d, phi_dd, g_d, rate)
                 if c2 or c3:
                     self._asin_saturated = True
             else:
@@ -194,6 +197,8 @@ class EstimatorBank:
         kalman = self._kalman
         kalman.on_gyro(t, rate_dps, gch.gap)
         self._pmodel.step(t, rate_dps - kalman.bias_or_zero, gch.gap)
+        if self.recorder is not None:
+            self.recorder.on_gyro(t, rate_dps - kalman.bias_or_zero)
 
     def on_accel(self, t: float, ax: float, ay: float) -> None:
         if not (self._accel_t < t < _INF and _isfinite(ax) and _isfinite(ay)):

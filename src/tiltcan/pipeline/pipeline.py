@@ -20,6 +20,7 @@ from tiltcan.estimation import EstimatorBank, Estimates, requires
 from tiltcan.pipeline.diagnostics import Counters, saturate
 from tiltcan.pipeline.inputs import INPUT_MESSAGE, InputStore
 from tiltcan.pipeline.schedule import OutputSchedule
+from tiltcan.supervision import supervisor as _supervision
 from tiltcan.wire import Codec
 from tiltcan.wire.contract import TILT_STATUS
 from tiltcan.wire.e2e import CounterVerdict
@@ -52,7 +53,9 @@ _isfinite = math.isfinite
 class Pipeline:
     """Timestamped frames in; timestamped, protected output frames out."""
 
-    def __init__(self, settings: Settings, codec: Codec | None = None) -> None:
+    def __init__(
+        self, settings: Settings, codec: Codec | None = None, supervision: _supervision.SupervisionIO | None = None
+    ) -> None:
         self.codec = codec if codec is not None else Codec()
         self._decode = self.codec.decode
         self.settings = settings
@@ -60,6 +63,8 @@ class Pipeline:
         self.reasons: dict[str, int] = {}  # why frames were rejected, for reports
         self.inputs = InputStore(settings.inputs)
         self.bank = EstimatorBank(settings.estimation)
+        self._supervision_io = supervision
+        self.supervisor = _supervision.build(settings, self.bank, supervision)  # None unless enabled
         self._input_of_id = {
             self.codec.message(msg).frame_id: name for name, msg in INPUT_MESSAGE.items()
         }
@@ -103,9 +108,11 @@ class Pipeline:
 
     def reload(self, settings: Settings) -> None:
         """New settings without losing the schedule, the counters or filter state."""
-        self.settings = settings
+        old, self.settings = self.settings, settings
         self.inputs.reconfigure(settings.inputs)
-        self.bank.reload(settings.estimation)
+        self.supervisor, estimation = _supervision.reconcile(
+            self.supervisor, old, settings, self.bank, self._supervision_io)
+        self.bank.reload(estimation)
         self.schedule.set_periods(self._periods(settings))
         self._needed, self._optional = self._roles(settings)
 
@@ -204,6 +211,8 @@ class Pipeline:
         due = self.schedule.take_due(now)
         if not due:
             return iter(())
+        if self.supervisor is not None:
+            self.supervisor.on_tick(now)  # takes a window, or applies a finished update
         est = self.bank.estimates()
         self._update_status(max(t for t, _ in due), est)
         if self.bank.take_asin_saturated():

@@ -1,0 +1,141 @@
+"""One supervision update, a pure function of its inputs (so ``run`` and ``process``,
+which compute it in different places, get the same answer).
+
+Per group (Algorithm 3's K, L, M, N; the model's damping, inertia, lever):
+
+1. **guard**: the candidate found on the previous window is scored on this window's
+   *fresh* part (samples after that window ended, which it was not fitted on) against
+   the parameters in use. It is accepted only if it lies in the bounds and lowers
+   eq. 29 there by at least ``min_gain`` (relative); otherwise the last good set stays.
+2. **fit**: from the parameters in use after step 1, minimise eq. 29 over the whole
+   window with the shared optimiser (:func:`tiltcan.calibration.optimize.newton_fd`,
+   the paper's eq. 24-28 with safeguards), inside the bounds. The result is the next
+   candidate -- applied only if the next window's fresh data confirms it.
+
+No update is fitted while the window's gyro rate RMS is below ``min_rate_dps``: a
+still body leaves every parameter unobservable (docs/estimators.md, "Live supervision").
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from tiltcan.calibration.optimize import newton_fd
+from tiltcan.supervision.cost import alg3_cost, model_cost
+from tiltcan.supervision.settings import ALG3_PARAMS, MODEL_PARAMS, SupervisionSettings
+from tiltcan.supervision.window import Window
+
+Params = dict[str, float]  # name -> value, names of ALG3_PARAMS and MODEL_PARAMS
+
+
+@dataclass(frozen=True)
+class Job:
+    window: Window
+    fresh_from: float  # samples after this are fresh for the guard
+    current: Params  # the last good set (in use)
+    candidates: dict[str, Params]  # group -> candidate from the previous window
+    settings: SupervisionSettings
+
+
+@dataclass(frozen=True)
+class GroupOutcome:
+    verdict: str  # "accepted", "rejected: <why>", "none" (no candidate)
+    cost: float  # eq. 29 on the fresh data for the set in use after the guard, deg/s
+    candidate: Params | None  # for the next window
+    fit: str = ""  # the optimiser's reason, or why no fit
+
+
+@dataclass(frozen=True)
+class Outcome:
+    end: float  # the window's end
+    params: Params  # the set in use after the guard (the last good set)
+    groups: dict[str, GroupOutcome] = field(default_factory=dict)
+
+    @property
+    def accepted(self) -> bool:
+        return any(g.verdict == "accepted" for g in self.groups.values())
+
+    @property
+    def candidates(self) -> dict[str, Params]:
+        return {name: g.candidate for name, g in self.groups.items() if g.candidate is not None}
+
+
+def _names(group: str, s: SupervisionSettings) -> tuple[str, ...]:
+    if group == "alg3":
+        return ALG3_PARAMS
+    return MODEL_PARAMS if s.fit_lever else MODEL_PARAMS[:2]
+
+
+def _cost_fn(group: str, job: Job, fixed: Params, names: tuple[str, ...], score_from: float):
+    """F(P) over the free parameters ``names`` (batch-capable), the rest from ``fixed``."""
+    s, w = job.settings, job.window
+    order = ALG3_PARAMS if group == "alg3" else MODEL_PARAMS
+    idx = [order.index(n) for n in names]
+    base = np.array([fixed[n] for n in order])
+
+    def cost(P: np.ndarray) -> np.ndarray | float:
+        P = np.asarray(P, dtype=float)
+        full = np.tile(base, (len(np.atleast_2d(P)), 1))
+        full[:, idx] = np.atleast_2d(P)
+        f = alg3_cost if group == "alg3" else model_cost
+        c = f(w, full, s.residual_hz, score_from)
+        return c if P.ndim == 2 else float(c[0])
+
+    return cost
+
+
+def in_bounds(params: Params, s: SupervisionSettings) -> bool:
+    return all(s.bounds.of(n)[0] <= v <= s.bounds.of(n)[1] for n, v in params.items())
+
+
+def run_group(group: str, job: Job) -> tuple[GroupOutcome, Params]:
+    """Guard then fit for one group; returns its outcome and the set in use after the guard."""
+    s, w = job.settings, job.window
+    names = _names(group, s)
+    current = dict(job.current)
+    warm = w.start + (s.warmup_s if group == "model" else 0.0)
+    fresh_from = max(job.fresh_from, warm)
+    fresh_cost = _cost_fn(group, job, current, names, fresh_from)
+    cand = job.candidates.get(group)
+    verdict = "none"
+    in_use_cost = float(fresh_cost(np.array([current[n] for n in names])))
+    if cand is not None:
+        c_cost = float(fresh_cost(np.array([cand[n] for n in names])))
+        if not in_bounds(cand, s):
+            verdict = "rejected: out of bounds"
+        elif not np.isfinite(c_cost) or not np.isfinite(in_use_cost):
+            verdict = "rejected: no fresh data"
+        elif c_cost > (1.0 - s.min_gain) * in_use_cost:
+            verdict = f"rejected: fresh cost {c_cost:.4g} vs {in_use_cost:.4g} deg/s"
+        else:
+            verdict = "accepted"
+            current.update(cand)
+            in_use_cost = c_cost
+    rate = w.pendulum["rate"]
+    rms_rate = float(np.sqrt(np.mean(rate**2))) if len(rate) else 0.0
+    if len(rate) < 100 or rms_rate < s.min_rate_dps:
+        return GroupOutcome(verdict, in_use_cost, None, f"not fitted: gyro rate RMS {rms_rate:.2f} deg/s"), current
+    lo = np.array([s.bounds.of(n)[0] for n in names])
+    hi = np.array([s.bounds.of(n)[1] for n in names])
+    x0 = np.clip([current[n] for n in names], lo, hi)
+    dp = np.maximum(1e-3 * np.abs(x0), 1e-4 * (hi - lo))
+    res = newton_fd(_cost_fn(group, job, current, names, warm), x0, lo, hi, dp=dp, max_iter=s.max_iterations)
+    if not (res.cost < res.initial_cost):
+        return GroupOutcome(verdict, in_use_cost, None, f"no lower cost found ({res.reason})"), current
+    candidate = {n: float(v) for n, v in zip(names, res.x)}
+    return GroupOutcome(verdict, in_use_cost, candidate, res.reason), current
+
+
+def compute(job: Job) -> Outcome:
+    """The update for one window (runs in the caller, a worker thread or a worker process)."""
+    groups = {}
+    current = dict(job.current)
+    for group, on in (("alg3", job.settings.fit_alg3), ("model", job.settings.fit_model)):
+        if not on:
+            continue
+        sub = Job(job.window, job.fresh_from, current, job.candidates, job.settings)
+        outcome, current = run_group(group, sub)
+        groups[group] = outcome
+    return Outcome(job.window.end, current, groups)
