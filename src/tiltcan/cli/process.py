@@ -29,6 +29,10 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("input", type=Path, metavar="IN", help="input CAN log")
     parser.add_argument("-o", "--output", type=Path, required=True, metavar="OUT", help="output CAN log")
     parser.add_argument("-q", "--quiet", action="store_true", help="no summary on stderr")
+    parser.add_argument(
+        "--state", type=Path, metavar="FILE",
+        help="live supervision's state file: resumed at the start of the log, rewritten after each accepted update",
+    )
     add_settings_options(parser)
     parser.set_defaults(func=_do_process)
 
@@ -62,7 +66,14 @@ def _do_process(args: argparse.Namespace) -> int:
 
     from tiltcan.logs import process_log
 
-    report = process_log(args.input, args.output, settings)
+    supervision = None
+    if args.state is not None:
+        from tiltcan.supervision.state import check_writable, load_state, writer
+        from tiltcan.supervision.supervisor import SupervisionIO
+
+        check_writable(args.state)
+        supervision = SupervisionIO(saved=load_state(args.state), on_update=writer(args.state))
+    report = process_log(args.input, args.output, settings, supervision)
     if not args.quiet:
         print_report(report, Console(file=sys.stderr))
     return 0

@@ -15,6 +15,7 @@ import gc
 import logging
 import signal
 import threading
+from pathlib import Path
 from typing import Any, Callable, Iterable
 
 import can
@@ -51,16 +52,22 @@ class Daemon:
         clock: Clock | None = None,
         bus_factory: BusFactory = default_factory,
         notifier: Notifier | None = None,
+        state_path: Path | None = None,
+        supervision_executor: Any = None,
     ) -> None:
         # No WATCHDOG=1 before READY=1: systemd activates the watchdog once start-up is
         # complete, but an early ping arms it at once, and the rest of start-up (imports,
         # the DBC, opening the bus) may then exceed WatchdogSec on a slow CPU. Start-up is
         # bounded by TimeoutStartSec; the loop pings from its first turn on.
         self.notifier = notifier or Notifier()
+        from tiltcan.live.supervision import live_io
+
+        # live supervision's fits run in a worker process, its state is saved by a thread
+        supervision_io, self._state_saver = live_io(state_path, supervision_executor)
         if pipeline is None:
             from tiltcan.pipeline import Pipeline
 
-            pipeline = Pipeline(settings)
+            pipeline = Pipeline(settings, supervision=supervision_io)
         self.settings = settings
         self._reload_fn = reload
         self.pipeline = pipeline
@@ -148,6 +155,11 @@ class Daemon:
                 self._housekeeping(now)
         finally:
             gc.unfreeze()  # back to the oldest generation (callers running the daemon in-process)
+            supervisor = getattr(self.pipeline, "supervisor", None)
+            if supervisor is not None:
+                supervisor.close()
+            if self._state_saver is not None:
+                self._state_saver.close()
             self.notifier.stopping(self.exit_reason or "stopping")
             self.bus.close()
             self.notifier.close()

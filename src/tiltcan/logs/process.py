@@ -12,6 +12,7 @@ from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
     from tiltcan.config import Settings
+    from tiltcan.supervision.supervisor import SupervisionIO
 from tiltcan.errors import LogFormatError
 from tiltcan.logs.formats import FrameWriter, read_frames
 from tiltcan.pipeline import Pipeline
@@ -57,9 +58,13 @@ def process_log(
     source: Path | str,
     target: Path | str,
     settings: Settings,
+    supervision: SupervisionIO | None = None,
 ) -> ProcessReport:
-    """Run the pipeline over the log ``source`` and write its outputs to ``target``."""
-    pipeline = Pipeline(settings)
+    """Run the pipeline over the log ``source`` and write its outputs to ``target``.
+
+    With ``supervision.enabled``, each update is computed at the tick that takes its
+    window and applied there (``supervision``: the state file's hooks)."""
+    pipeline = Pipeline(settings, supervision=supervision)
     report = ProcessReport()
     frames = read_frames(source)
     channel: list[object] = []
@@ -81,4 +86,8 @@ def process_log(
     report.frames_out = writer.frames
     report.counters = pipeline.counters.as_dict()
     report.reasons = dict(sorted(pipeline.reasons.items()))
+    sup = pipeline.supervisor
+    if sup is not None:
+        report.counters.update({"supervision_windows": sup.windows, "supervision_updates": sup.updates,
+                                "supervision_rejected": sup.rejected, "supervision_failures": sup.failures})
     return report

@@ -15,6 +15,9 @@ import os
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Callable
+
+from tiltcan.errors import TiltcanError
 
 from tiltcan.supervision.settings import ALG3_PARAMS, MODEL_PARAMS
 
@@ -50,6 +53,16 @@ def _params(doc: object, key: str) -> dict[str, float]:
             raise ValueError(f"'{key}.{name}' missing or not a finite number")
         out[name] = float(v)
     return out
+
+
+def check_writable(path: Path | str) -> Path:
+    """The state file's directory must exist (checked at start, not at the first update)."""
+    path = Path(path)
+    if path.is_dir():
+        raise TiltcanError(f"supervision state file {path}: is a directory")
+    if not path.parent.is_dir():
+        raise TiltcanError(f"supervision state file {path}: directory {path.parent} does not exist")
+    return path
 
 
 def load_state(path: Path | str) -> SavedState | None:
@@ -102,3 +115,16 @@ def save_state(path: Path | str, state: SavedState) -> None:
             os.close(dfd)
     except OSError:
         pass
+
+
+def writer(path: Path | str) -> Callable[[SavedState], None]:
+    """A synchronous saver for ``tiltcan process``: a write failure is one clear error."""
+    path = Path(path)
+
+    def save(state: SavedState) -> None:
+        try:
+            save_state(path, state)
+        except OSError as exc:
+            raise TiltcanError(f"supervision state file {path}: cannot write: {exc.strerror or exc}") from exc
+
+    return save

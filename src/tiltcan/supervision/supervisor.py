@@ -126,7 +126,12 @@ class Supervisor:
             job = Job(window, self._prev_end, dict(self.params), dict(self.candidates), s)
             self._prev_end = now
             self.windows += 1
-            self._future = self.executor.submit(compute, job)
+            try:
+                self._future = self.executor.submit(compute, job)
+            except Exception as exc:  # e.g. the worker cannot start: the outputs go on, last good set kept
+                self.failures += 1
+                log.warning("supervision update not started, keeping the last good parameters: %r", exc)
+                return
             self._collect()
 
     def _collect(self) -> None:
