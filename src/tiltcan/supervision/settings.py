@@ -56,6 +56,11 @@ class SupervisionSettings:
         doc="the update fits over this much of the latest samples; the guard scores it on the next "
             "interval's samples (fresh data it was not fitted on)",
     )
+    apply_after_s: float = setting(
+        1.0, unit="s", min=0.0, max=3600.0,
+        doc="an update takes effect at the first tick this long after its window ends, in run and "
+            "process alike (run's worker must finish by then, else it applies when ready)",
+    )
     warmup_s: float = setting(
         1.5, unit="s", min=0.0, max=60.0,
         doc="start of the window the model's cost skips while its replay forgets its start state",
@@ -81,6 +86,11 @@ class SupervisionSettings:
     bounds: SupervisionBounds = field(default_factory=SupervisionBounds)
 
     def __post_init__(self) -> None:
+        if self.apply_after_s >= self.interval_s:
+            raise ConfigError(
+                f"'supervision.apply_after_s' ({self.apply_after_s}) must be below 'supervision.interval_s' "
+                f"({self.interval_s})"
+            )
         if self.warmup_s >= self.window_s:
             raise ConfigError(
                 f"'supervision.warmup_s' ({self.warmup_s}) must be below 'supervision.window_s' ({self.window_s})"

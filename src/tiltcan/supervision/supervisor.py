@@ -3,16 +3,17 @@
 No threads and no clocks here: :meth:`Supervisor.on_tick` is called by the pipeline at
 each output tick with the pipeline's time. Every ``interval_s`` (the first once a
 whole window exists) it snapshots the last ``window_s`` and hands an
-:class:`~tiltcan.supervision.update.Job` to an executor; a finished result is applied at
-the first tick that finds it done.
+:class:`~tiltcan.supervision.update.Job` to an executor. The result is applied at a
+deterministic point: the first tick at or after the snapshot's time + ``apply_after_s``.
 
 - ``tiltcan process`` uses :class:`InlineExecutor`: the job is computed at the tick that
-  took the snapshot, and applied there, before that tick's outputs are encoded.
-- ``tiltcan run`` uses :func:`worker_executor` (one worker process at the lowest CPU
-  priority: no shared GIL, so the fixed-rate loop is never held up by the fit) and the
-  result is applied at the first tick after the worker finished -- typically a few
-  hundred ms after the snapshot. The updates and their values are the same as in
-  ``process``; only the tick at which each takes effect differs.
+  took the snapshot and held until its apply point.
+- ``tiltcan run`` uses a worker process (:func:`worker_executor`, lowest CPU priority; no
+  shared GIL, so the fixed-rate loop is never held up by a fit). A result the worker
+  finishes before its apply point (a fit takes ~0.2-0.5 s here, the default delay is
+  1 s) is applied at exactly the same tick as in ``process``, so both give the same
+  outputs for the same frames. One finished later is applied at the first tick after
+  it is ready, and counted in ``late``.
 """
 
 from __future__ import annotations
@@ -102,6 +103,9 @@ class Supervisor:
         self.windows = self.rejected = self.failures = 0
         self.last: Outcome | None = None
         self._future: Future | None = None
+        self._apply_at = math.inf
+        self.late = 0  # results the worker finished after their apply point
+        self._late_counted = False
         self._next: float | None = None
         self._prev_end = -math.inf
         self.bank: EstimatorBank | None = None  # published into (SupervisionCost, SupervisionUpdates)
@@ -112,19 +116,27 @@ class Supervisor:
         self.base = dict(params)
         self.candidates = {}
         self._future = None  # a result still being computed is for the old set: dropped
+        self._apply_at = math.inf
         self._prev_end = -math.inf
+
+    def pending(self) -> tuple[Future | None, float]:
+        """The job in flight (or None) and the time from which its result is applied."""
+        return self._future, self._apply_at
 
     def on_tick(self, now: float) -> None:
         s = self.settings
         if self._next is None:
             self._next = now + s.window_s
-        self._collect()
+        if now >= self._apply_at:
+            self._collect(now)
         if self._future is None and now >= self._next:
             while self._next <= now:
                 self._next += s.interval_s
             window = self.recorder.snapshot(now - s.window_s, now)
             job = Job(window, self._prev_end, dict(self.params), dict(self.candidates), s)
             self._prev_end = now
+            self._apply_at = now + s.apply_after_s
+            self._late_counted = False
             self.windows += 1
             try:
                 self._future = self.executor.submit(compute, job)
@@ -132,13 +144,20 @@ class Supervisor:
                 self.failures += 1
                 log.warning("supervision update not started, keeping the last good parameters: %r", exc)
                 return
-            self._collect()
+            if s.apply_after_s <= 0.0:
+                self._collect(now)
 
-    def _collect(self) -> None:
+    def _collect(self, now: float) -> None:
         f = self._future
-        if f is None or not f.done():
+        if f is None:
+            return
+        if not f.done():
+            if not self._late_counted:
+                self.late += 1
+                self._late_counted = True
             return
         self._future = None
+        self._apply_at = math.inf
         try:
             out: Outcome = f.result()
         except Exception as exc:  # a failed fit must not stop the outputs: logged, counted, last good set kept
