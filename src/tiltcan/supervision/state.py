@@ -2,8 +2,9 @@
 
 JSON, written atomically (a temporary file in the same directory, fsync, rename), so a
 crash mid-write leaves the old file. A file that cannot be read or does not hold a
-complete set is ignored with one warning line: supervision then starts from the
-configured parameters, and the next accepted update rewrites the file.
+complete set is ignored with one warning line and moved aside to ``FILE.corrupt`` (nothing
+is lost): supervision then starts from the configured parameters, and the next accepted
+update writes a new file.
 """
 
 from __future__ import annotations
@@ -86,9 +87,20 @@ def load_state(path: Path | str) -> SavedState | None:
         cost = float(cost) if isinstance(cost, (int, float)) and not isinstance(cost, bool) else math.nan
         return SavedState(_params(doc, "params"), _params(doc, "base"), updates, cost)
     except ValueError as exc:  # json.JSONDecodeError is a ValueError
-        log.warning("supervision state file %s: ignored, corrupt (%s); starting from the configured parameters",
-                    path, str(exc).splitlines()[0])
+        aside = _move_aside(path)
+        log.warning("supervision state file %s: ignored, corrupt (%s)%s; starting from the configured parameters",
+                    path, str(exc).splitlines()[0], f", kept as {aside}" if aside else "")
         return None
+
+
+def _move_aside(path: Path) -> Path | None:
+    """The corrupt file renamed to FILE.corrupt, so the next save cannot overwrite it."""
+    aside = path.with_name(path.name + ".corrupt")
+    try:
+        os.replace(path, aside)
+    except OSError:
+        return None
+    return aside
 
 
 def save_state(path: Path | str, state: SavedState) -> None:
