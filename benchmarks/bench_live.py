@@ -10,7 +10,11 @@ the deviation from the cycle time) and the late ticks.
 This VM's run-to-run spread is about +-10 %, so the figure is the median of
 ``--runs`` runs, each with a fresh daemon.
 
-    .venv/bin/python benchmarks/bench_live.py [--seconds 10] [--runs 3]
+``--supervision`` runs live supervision (eq. 29) during the run, every 2 s over a 4 s
+window, its fits in the worker process: the output periods and late ticks must not move
+(compare with a run without it; docs/benchmarks.md).
+
+    .venv/bin/python benchmarks/bench_live.py [--seconds 10] [--runs 3] [--supervision]
 """
 
 from __future__ import annotations
@@ -39,12 +43,15 @@ def main() -> int:
     ap.add_argument("--runs", type=int, default=3, help="runs; the figure is their median")
     ap.add_argument("--pre-drain-ms", type=float, default=None,
                     help="daemon.pre_drain_ms (default: the setting's default)")
+    ap.add_argument("--supervision", action="store_true",
+                    help="live supervision on (interval 2 s, window 4 s), fits in the worker process")
     args = ap.parse_args()
     codec = Codec()
     fractions, ok = [], True
     for run in range(1, args.runs + 1):
         print(f"-- run {run} of {args.runs}")
-        fraction, code = run_once(codec, args.seconds, args.pre_drain_ms, f"bench-live-{os.getpid()}-{run}")
+        fraction, code = run_once(codec, args.seconds, args.pre_drain_ms, f"bench-live-{os.getpid()}-{run}",
+                                  args.supervision)
         fractions.append(fraction)
         ok = ok and code == 0
     median = float(np.median(fractions))
@@ -53,15 +60,19 @@ def main() -> int:
     return 0 if ok else 1
 
 
-def run_once(codec: Codec, seconds: float, pre_drain_ms: float | None, channel: str) -> tuple[float, int]:
+def run_once(codec: Codec, seconds: float, pre_drain_ms: float | None, channel: str,
+             supervision: bool = False) -> tuple[float, int]:
     """One run: (the daemon thread's CPU as a fraction of one core, the daemon's exit code)."""
     pot = codec.message("PotAngle").frame_id
     frames = [m for m in iter_frames(simulate("bench", seconds=seconds + 1.0, seed=3)) if m.arbitration_id != pot]
     overrides = {"bus.interface": "virtual", "bus.channel": channel, "daemon.log_level": "warning"}
     if pre_drain_ms is not None:
         overrides["daemon.pre_drain_ms"] = pre_drain_ms
+    if supervision:
+        overrides.update({"supervision.enabled": True, "supervision.window_s": 4.0, "supervision.interval_s": 2.0})
     settings = load_settings(overrides=overrides)
     daemon = Daemon(settings)
+    busy = _watch_worker(daemon) if supervision else None
     result: dict[str, int] = {}
     thread = threading.Thread(target=lambda: result.setdefault("code", daemon.run()), name="tiltcan-run")
     thread.start()
@@ -113,7 +124,41 @@ def run_once(codec: Codec, seconds: float, pre_drain_ms: float | None, channel: 
     print(f"pre-drain {daemon.scheduler.drain_s * 1e3:g} ms; late ticks (> {settings.daemon.overrun_ms} ms): {daemon.scheduler.total_overruns}; "
           f"inputs used {c.inputs_used}, e2e errors {c.e2e_errors}, lost {c.frames_lost}; "
           f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} CPUs")
+    sup = daemon.pipeline.supervisor
+    if busy:
+        est = np.array([t for cid, t in outputs if cid == codec.message("TiltEstimate").frame_id])
+        gaps, ends = np.diff(est), est[1:]
+        inside = np.zeros(ends.size, dtype=bool)
+        print(f"worker start-up (spawn, imports): {busy[0][1] - busy[0][0]:.2f} s, not counted as a fit")
+        busy = busy[1:]
+        for a, b in busy:
+            inside |= (ends >= a) & (ends <= b + 0.02)
+        for label, sel in (("while a fit runs", inside), ("otherwise", ~inside)):
+            if sel.sum() > 10:
+                print(f"TiltEstimate {label:17s}: p99 |dev| {np.percentile(np.abs(gaps[sel] - 0.01), 99) * 1e3:6.3f} ms, "
+                      f"max {np.max(gaps[sel]) * 1e3:6.2f} ms ({int(sel.sum())} periods, "
+                      f"{sum(b - a for a, b in busy):.2f} s of fits)")
+    if sup is not None:
+        print(f"supervision: {sup.windows} windows, {sup.updates} updates, {sup.rejected} rejected, "
+              f"{sup.late} late, {sup.failures} failed; DiagLoopOverrun {c.loop_overruns}")
     return fraction, result.get("code", 1)
+
+
+def _watch_worker(daemon: Daemon) -> list[tuple[float, float]]:
+    """Wall-clock intervals during which a supervision job was in the worker (submit -> done)."""
+    sup = daemon.pipeline.supervisor
+    busy: list[tuple[float, float]] = []
+    executor = sup.executor
+    submit = executor.submit
+
+    def timed(fn, *args):
+        t0 = time.time()
+        future = submit(fn, *args)
+        future.add_done_callback(lambda f: busy.append((t0, time.time())))
+        return future
+
+    executor.submit = timed
+    return busy
 
 
 if __name__ == "__main__":

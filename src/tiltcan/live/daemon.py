@@ -118,6 +118,9 @@ class Daemon:
         Returns 0 after SIGTERM/SIGINT or :meth:`request_stop`, 1 after a persistent failure.
         """
         self.bus.open()
+        supervisor = getattr(self.pipeline, "supervisor", None)
+        if supervisor is not None and hasattr(supervisor.executor, "start"):
+            supervisor.executor.start()  # the worker process starts (and imports) off the loop's ticks
         # Everything built so far (modules, the DBC, settings) lives as long as the process:
         # freezing it keeps the collector's full passes off it, so none of them pauses a
         # tick for as long as a full pass over everything takes (17 ms for the ~50,000

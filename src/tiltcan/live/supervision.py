@@ -9,6 +9,8 @@ state file is written by a single background thread (fsync can take longer than 
 from __future__ import annotations
 
 import logging
+import os
+import threading
 from concurrent.futures import BrokenExecutor, Future, ThreadPoolExecutor
 from pathlib import Path
 from typing import Any, Callable
@@ -35,6 +37,26 @@ class LazyWorker:
             log.warning("supervision worker died; starting a new one")
             self._pool = self._factory()
             return self._pool.submit(fn, *args)
+
+    def start(self) -> None:
+        """Start the worker now (the daemon's start-up), not at the first update's tick.
+
+        Spawned from a short-lived thread at nice 19: Linux threads have their own nice
+        value and a child inherits its forking thread's, so the worker is at the lowest
+        priority from its first instruction (its start-up imports included), and so are
+        the pool's helper threads, which only move jobs and results."""
+        from tiltcan.supervision.worker import warm_up
+
+        def spawn() -> None:
+            try:
+                os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), 19)
+            except OSError:
+                pass
+            self.submit(warm_up)
+
+        thread = threading.Thread(target=spawn, name="tiltcan-worker-start")
+        thread.start()
+        thread.join()
 
     def shutdown(self, wait: bool = True, *, cancel_futures: bool = False) -> None:
         if self._pool is not None:

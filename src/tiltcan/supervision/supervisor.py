@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import logging
 import math
-import os
 from concurrent.futures import Future
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Callable, Protocol
@@ -60,20 +59,15 @@ class InlineExecutor:
         return None
 
 
-def _lowest_priority() -> None:
-    try:
-        os.nice(19)
-    except OSError:
-        pass
-
-
 def worker_executor() -> Executor:
     """One worker process (spawned, not forked: the daemon's state stays its own) at nice 19."""
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor
 
+    from tiltcan.supervision.worker import lowest_priority
+
     return ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn"),
-                               initializer=_lowest_priority)
+                               initializer=lowest_priority)
 
 
 class Supervisor:
