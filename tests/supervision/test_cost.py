@@ -86,3 +86,33 @@ def test_the_rigs_model_parameters_cost_less_than_40_percent_off(chirp):
             off = x.copy()
             off[j] *= factor
             assert model_cost(w, off, HZ) > model_cost(w, x, HZ), (name, factor)
+
+
+def test_the_model_replay_is_the_live_model_after_the_warm_up():
+    """The replay (bilinear filter at the median gyro period, steady-state start) against the
+    streaming model the bank ran: 0.004 deg RMS, 0.008 deg max measured after 1.5 s."""
+    from tiltcan.estimation import EstimatorBank
+    from tiltcan.supervision.cost import model_psi
+    from tiltcan.supervision.window import Recorder
+
+    from .helpers import feed, settings_with
+
+    res = simulate("rider-lean", seconds=16.0, seed=1)
+    p = rig_params(res)
+    bank = EstimatorBank(settings_with(p))
+    bank.recorder = Recorder(1e9)
+    live = []
+    on_pendulum = bank.on_pendulum
+
+    def spy(t, phi):
+        on_pendulum(t, phi)
+        live.append((t, bank.estimates().model))
+
+    bank.on_pendulum = spy
+    feed(bank, res)
+    w = bank.recorder.snapshot(5.0, 15.0)
+    live = np.array([row for row in live if 5.0 < row[0] <= 15.0])
+    assert np.array_equal(live[:, 0], w.pendulum["t"])
+    theta = w.pendulum["phi"] + model_psi(w, np.array([_vec(p, MODEL)]))[0]
+    after = w.pendulum["t"] > 6.5
+    assert np.max(np.abs(theta - live[:, 1])[after]) < 0.02
