@@ -118,9 +118,7 @@ class Daemon:
         Returns 0 after SIGTERM/SIGINT or :meth:`request_stop`, 1 after a persistent failure.
         """
         self.bus.open()
-        supervisor = getattr(self.pipeline, "supervisor", None)
-        if supervisor is not None and hasattr(supervisor.executor, "start"):
-            supervisor.executor.start()  # the worker process starts (and imports) off the loop's ticks
+        self._start_worker()
         # Everything built so far (modules, the DBC, settings) lives as long as the process:
         # freezing it keeps the collector's full passes off it, so none of them pauses a
         # tick for as long as a full pass over everything takes (17 ms for the ~50,000
@@ -169,6 +167,12 @@ class Daemon:
         if code == 0:
             log.info("stopped")
         return code
+
+    def _start_worker(self) -> None:
+        """Live supervision's worker process starts now (and imports) at nice 19, not at the first update."""
+        supervisor = getattr(self.pipeline, "supervisor", None)
+        if supervisor is not None and hasattr(supervisor.executor, "start"):
+            supervisor.executor.start()
 
     def _turn(self) -> None:
         self._send(self.scheduler.step(self._drain))  # each frame sent as soon as it is encoded
@@ -283,6 +287,7 @@ class Daemon:
         if ids != self.input_ids:
             self.input_ids = ids
             self.bus.set_input_ids(ids)
+        self._start_worker()  # supervision switched on by this reload
         self.counters.reloads += 1
         log.info("reloaded configuration")
         self.notifier.ready(status_line(self))

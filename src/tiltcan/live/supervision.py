@@ -17,6 +17,7 @@ from typing import Any, Callable
 
 from tiltcan.supervision.state import SavedState, load_state, save_state
 from tiltcan.supervision.supervisor import Executor, SupervisionIO, worker_executor
+from tiltcan.supervision.worker import MALLOC_ENV, make_idle
 
 log = logging.getLogger(__name__)
 
@@ -41,22 +42,33 @@ class LazyWorker:
     def start(self) -> None:
         """Start the worker now (the daemon's start-up), not at the first update's tick.
 
-        Spawned from a short-lived thread at nice 19: Linux threads have their own nice
-        value and a child inherits its forking thread's, so the worker is at the lowest
-        priority from its first instruction (its start-up imports included), and so are
-        the pool's helper threads, which only move jobs and results."""
+        Spawned from a short-lived thread in SCHED_IDLE (nice 19 if refused): Linux threads
+        have their own scheduling class and a child inherits its forking thread's, so the
+        worker is at the lowest priority from its first instruction (its start-up imports
+        included), and so are the pool's helper threads, which only move jobs and results.
+        Its malloc keeps freed memory (``MALLOC_ENV``)."""
         from tiltcan.supervision.worker import warm_up
 
+        if self._pool is not None:
+            return
+
         def spawn() -> None:
-            try:
-                os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), 19)
-            except OSError:
-                pass
+            make_idle(threading.get_native_id())
             self.submit(warm_up)
 
-        thread = threading.Thread(target=spawn, name="tiltcan-worker-start")
-        thread.start()
-        thread.join()
+        saved = {k: os.environ.get(k) for k in MALLOC_ENV}
+        os.environ.update(MALLOC_ENV)  # inherited by the worker at its exec (spawn), then restored
+
+        try:
+            thread = threading.Thread(target=spawn, name="tiltcan-worker-start")
+            thread.start()
+            thread.join()
+        finally:
+            for k, v in saved.items():
+                if v is None:
+                    os.environ.pop(k, None)
+                else:
+                    os.environ[k] = v
 
     def shutdown(self, wait: bool = True, *, cancel_futures: bool = False) -> None:
         if self._pool is not None:

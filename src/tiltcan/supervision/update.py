@@ -30,6 +30,15 @@ from tiltcan.supervision.window import Window
 Params = dict[str, float]  # name -> value, names of ALG3_PARAMS and MODEL_PARAMS
 
 
+def _no_pace() -> None:
+    return None
+
+
+# Called after every cost evaluation; the live worker paces itself with it
+# (tiltcan.supervision.worker.Pacer). Timing only: results never depend on it.
+PACE = _no_pace
+
+
 @dataclass(frozen=True)
 class Job:
     window: Window
@@ -81,6 +90,7 @@ def _cost_fn(group: str, job: Job, fixed: Params, names: tuple[str, ...], score_
         full[:, idx] = np.atleast_2d(P)
         f = alg3_cost if group == "alg3" else model_cost
         c = f(w, full, s.residual_hz, score_from)
+        PACE()
         return c if P.ndim == 2 else float(c[0])
 
     return cost
