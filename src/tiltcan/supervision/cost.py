@@ -14,8 +14,8 @@ live estimator's own signals, for a batch of parameter vectors at once (rows of 
   the bias-corrected gyro (at the window's median gyro period; the live model steps by
   each actual dt), started at the steady state like the live model; theta = phi + psi.
 
-theta_dot_est is the central difference of theta over the pendulum samples; G is the
-bias-corrected gyro rate at those samples. The residual is low-passed with a zero-phase
+theta_dot_est is the central difference of theta resampled onto a uniform grid at the
+median pendulum period; G is the bias-corrected gyro rate at those samples, resampled alike. The residual is low-passed with a zero-phase
 Butterworth filter before the RMS: a linear filter of the residual leaves the
 parameters that zero it unchanged, and removes what no parameter can explain (the
 encoder's differentiated quantisation, engine vibration above the pendulum's band).
@@ -71,20 +71,30 @@ def model_psi(w: Window, P: Array) -> Array:
 
 
 def _rms_residual(w: Window, theta: Array, residual_hz: float, score_from: float) -> Array:
-    """Eq. 29 per row of ``theta``: RMS of the low-passed theta_dot - G over t > score_from."""
+    """Eq. 29 per row of ``theta``: RMS of the low-passed theta_dot - G over t > score_from.
+
+    theta and G are first resampled onto a uniform grid at the median sample period: live
+    receive timestamps come in bursts (frames read in one drain lie microseconds apart), and
+    a difference over such a dt would turn quantisation into huge rates."""
     p = w.pendulum
     t = p["t"]
     if len(t) < 16:
         return np.full(len(theta), np.nan)
-    theta_dot = np.gradient(theta, t, axis=-1)
-    r = theta_dot - p["rate"]  # eq. 29, theta_dot_est - G
-    fs = 1.0 / float(np.median(np.diff(t)))
-    hz = min(residual_hz, 0.45 * fs)
-    sos = signal.butter(2, hz, fs=fs, output="sos")
-    good = np.all(np.isfinite(r), axis=0)
-    r = np.where(good, r, 0.0)
+    h = float(np.median(np.diff(t)))
+    grid = np.arange(t[0], t[-1], h)
+    if len(grid) < 16:
+        return np.full(len(theta), np.nan)
+    good_t = np.all(np.isfinite(theta), axis=0) & np.isfinite(p["rate"])
+    tg = t[good_t]
+    if len(tg) < 16:
+        return np.full(len(theta), np.nan)
+    theta_g = np.stack([np.interp(grid, tg, row[good_t]) for row in theta])
+    rate_g = np.interp(grid, tg, p["rate"][good_t])
+    r = np.gradient(theta_g, h, axis=-1) - rate_g  # eq. 29, theta_dot_est - G
+    fs = 1.0 / h
+    sos = signal.butter(2, min(residual_hz, 0.45 * fs), fs=fs, output="sos")
     r = signal.sosfiltfilt(sos, r, axis=-1)
-    sel = good & (t > score_from)
+    sel = grid > score_from
     if not sel.any():
         return np.full(len(theta), np.nan)
     return np.sqrt(np.mean(r[:, sel] ** 2, axis=-1))

@@ -57,7 +57,7 @@ class SupervisionSettings:
             "interval's samples (fresh data it was not fitted on)",
     )
     apply_after_s: float = setting(
-        1.0, unit="s", min=0.0, max=3600.0,
+        2.0, unit="s", min=0.0, max=3600.0,
         doc="an update takes effect at the first tick this long after its window ends, in run and "
             "process alike (run's worker must finish by then, else it applies when ready)",
     )

@@ -10,9 +10,9 @@ deterministic point: the first tick at or after the snapshot's time + ``apply_af
   took the snapshot and held until its apply point.
 - ``tiltcan run`` uses a worker process (:func:`worker_executor`, lowest CPU priority; no
   shared GIL, so the fixed-rate loop is never held up by a fit). A result the worker
-  finishes before its apply point (a fit takes ~0.2-0.5 s here, the default delay is
-  1 s) is applied at exactly the same tick as in ``process``, so both give the same
-  outputs for the same frames. One finished later is applied at the first tick after
+  finishes before its apply point (a fit takes ~0.2-0.5 s of CPU here, paced to a
+  quarter of a CPU; the default delay is 2 s) is applied at exactly the same tick as
+  in ``process``, so both give the same outputs for the same frames. One finished later is applied at the first tick after
   it is ready, and counted in ``late``.
 """
 
