@@ -69,7 +69,8 @@ def run_once(codec: Codec, seconds: float, pre_drain_ms: float | None, channel: 
     if pre_drain_ms is not None:
         overrides["daemon.pre_drain_ms"] = pre_drain_ms
     if supervision:
-        overrides.update({"supervision.enabled": True, "supervision.window_s": 4.0, "supervision.interval_s": 2.0})
+        overrides.update({"supervision.enabled": True, "supervision.window_s": 4.0, "supervision.interval_s": 2.0,
+                          "supervision.apply_after_s": 1.0})
     settings = load_settings(overrides=overrides)
     daemon = Daemon(settings)
     busy = _watch_worker(daemon) if supervision else None
