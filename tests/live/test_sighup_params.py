@@ -10,8 +10,6 @@ import logging
 import threading
 import time
 
-import pytest
-
 from tiltcan.cli import build_parser
 from tiltcan.cli.run import _load
 from tiltcan.live.daemon import Daemon

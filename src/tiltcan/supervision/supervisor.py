@@ -27,11 +27,11 @@ from typing import TYPE_CHECKING, Any, Callable, Protocol
 from tiltcan.supervision.params import Params, params_of, with_params
 from tiltcan.supervision.settings import SupervisionSettings
 from tiltcan.supervision.state import SavedState
-from tiltcan.supervision.update import Job, Outcome, compute
 from tiltcan.supervision.window import Recorder
 
 if TYPE_CHECKING:
     from tiltcan.config import Settings
+    from tiltcan.supervision.update import Outcome
     from tiltcan.estimation import EstimatorBank
     from tiltcan.estimation.settings import EstimationSettings
 
@@ -126,6 +126,9 @@ class Supervisor:
         if self._future is None and now >= self._next:
             while self._next <= now:
                 self._next += s.interval_s
+            # imported here: scipy and the optimiser only for a pipeline that supervises
+            from tiltcan.supervision.update import Job, compute
+
             window = self.recorder.snapshot(now - s.window_s, now)
             job = Job(window, self._prev_end, dict(self.params), dict(self.candidates), s)
             self._prev_end = now
