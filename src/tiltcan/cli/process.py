@@ -29,6 +29,10 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("input", type=Path, metavar="IN", help="input CAN log")
     parser.add_argument("-o", "--output", type=Path, required=True, metavar="OUT", help="output CAN log")
     parser.add_argument("-q", "--quiet", action="store_true", help="no progress bar or summary on stderr")
+    parser.add_argument(
+        "--state", type=Path, metavar="FILE",
+        help="live supervision's state file: resumed at the start of the log, rewritten after each accepted update",
+    )
     add_settings_options(parser)
     parser.set_defaults(func=_do_process)
 
@@ -63,8 +67,15 @@ def _do_process(args: argparse.Namespace) -> int:
     from tiltcan.cli.progress import bar
     from tiltcan.logs import process_log
 
+    supervision = None
+    if args.state is not None:
+        from tiltcan.supervision.state import check_writable, load_state, writer
+        from tiltcan.supervision.supervisor import SupervisionIO
+
+        check_writable(args.state)
+        supervision = SupervisionIO(saved=load_state(args.state), on_update=writer(args.state))
     with bar(f"processing {args.input.name} (frames)", quiet=args.quiet) as advance:
-        report = process_log(args.input, args.output, settings, progress=advance)
+        report = process_log(args.input, args.output, settings, supervision, progress=advance)
     if not args.quiet:
         print_report(report, Console(file=sys.stderr))
     return 0
