@@ -53,8 +53,8 @@ def test_contract_table_matches_the_spec_text():
 def test_units_and_cycle_times(db):
     units = {"deg": ["PendulumAngle", "PotAngle", "TiltAngle", "TiltAccel", "TiltPendulum",
                      "TiltAlg1", "TiltAlg2", "TiltAlg3", "TiltKalman"],
-             "deg/s": ["GyroRate", "TiltRate", "DiagGyroBias", "SupervisionCost"],
-             "m/s^2": ["AccelX", "AccelY"]}
+             "deg/s": ["GyroRate", "TiltRate", "DiagGyroBias", "SupervisionCost", "YawRate"],
+             "m/s^2": ["AccelX", "AccelY"], "m/s": ["VehicleSpeed"]}
     by_signal = {s.name: s for m in db.messages for s in m.signals}
     for unit, names in units.items():
         for n in names:
@@ -69,10 +69,12 @@ def test_units_and_cycle_times(db):
 
 def test_resolution_and_range_meet_the_spec(db):
     by_signal = {s.name: s for m in db.messages for s in m.signals}
-    need = {"deg": (0.01, 180), "deg/s": (0.01, 500), "m/s^2": (0.005, 160)}
+    need = {"deg": (0.01, 180), "deg/s": (0.01, 500), "m/s^2": (0.005, 160), "m/s": (0.01, 100)}
+    # the spec's own ranges for these signals: YawRate +-250 deg/s, DiagGyroBias +-30 deg/s
+    own = {"YawRate": (0.01, 250), "DiagGyroBias": (0.01, 30)}
     for s in by_signal.values():
-        if s.unit in need and s.name not in ("DiagGyroBias", "SupervisionCost"):
-            res, rng = need[s.unit]
+        if s.unit in need and s.name != "SupervisionCost":
+            res, rng = own.get(s.name, need[s.unit])
             assert s.scale <= res, s.name
             raw_max = (1 << (s.length - (1 if s.is_signed else 0))) - 1
             assert raw_max * s.scale >= rng and s.maximum >= rng, s.name
@@ -91,6 +93,18 @@ KNOWN = [
     ("GyroRate", {"GyroRate": 500.0}, 0, "00 20 A1 07 00 00 00"),
     ("AccelXY", {"AccelX": 9.8066, "AccelY": -0.0001}, 7, "07 12 7F 01 FF FF FF"),  # 98066 = 0x017F12
     ("TiltEstimate", {"TiltStatus": 1, "TiltAngle": 0.001, "TiltRate": -0.002}, 5, "15 01 00 00 FE FF FF"),
+    # 16-bit unsigned 0.01 m/s: 1234 = 0x04D2
+    ("VehicleSpeed", {"VehicleSpeed": 12.34}, 2, "02 D2 04 00 00 00 00"),
+    ("VehicleSpeed", {"VehicleSpeed": 100.0}, 14, "0E 10 27 00 00 00 00"),  # 10000 = 0x2710
+    # 16-bit signed 0.01 deg/s: -1910 = 0xF88A, 25000 = 0x61A8
+    ("YawRate", {"YawRate": -19.1}, 9, "09 8A F8 00 00 00 00"),
+    ("YawRate", {"YawRate": 250.0}, 0, "00 A8 61 00 00 00 00"),
+    # DiagTurnCompensation = 2 (NO_INPUTS) in bits 13-14 = byte 1 bits 5-6 (0x40); DiagGyroBias
+    # -30 deg/s at 0.001: -30000 = 0x8AD0
+    ("TiltDiagB", {"DiagPotTimeout": 0, "DiagTurnCompensation": 2, "DiagGyroBias": -30.0,
+                   "DiagInvalidFrames": 0, "DiagBusErrors": 0, "DiagTxDropped": 0}, 3, "43 D0 8A 00 00 00 00"),
+    ("TiltDiagB", {"DiagPotTimeout": 1, "DiagTurnCompensation": 1, "DiagGyroBias": 30.0,
+                   "DiagInvalidFrames": 0, "DiagBusErrors": 0, "DiagTxDropped": 0}, 0, "30 30 75 00 00 00 00"),
 ]
 
 
@@ -113,6 +127,17 @@ def test_decode_of_known_bytes(name, signals, counter, payload):
     assert decoded.name == name and decoded.counter == counter and decoded.crc_ok is True
     for key, value in signals.items():
         assert decoded.values[key] == pytest.approx(value, abs=1e-4)
+
+
+def test_turn_compensation_value_table_and_vehicle_node(db):
+    sig = db.get_message_by_name("TiltDiagB").get_signal_by_name("DiagTurnCompensation")
+    assert {int(k): str(v) for k, v in sig.choices.items()} == {0: "OFF", 1: "ACTIVE", 2: "NO_INPUTS"}
+    assert (sig.start, sig.length) == (13, 2)
+    for name, fid in (("VehicleSpeed", 0x104), ("YawRate", 0x105)):
+        m = db.get_message_by_name(name)
+        assert m.frame_id == fid and m.senders == ["VEHICLE"]
+    bias = db.get_message_by_name("TiltDiagB").get_signal_by_name("DiagGyroBias")
+    assert bias.is_signed and bias.length == 16 and 32767 * bias.scale >= 30.0
 
 
 def test_encode_auto_counter_wraps_14_to_0_with_valid_crc():

@@ -80,6 +80,7 @@ class Pipeline:
         self._missing_now: frozenset[str] = frozenset(INPUT_MESSAGE)
         self._primary_now = math.nan
         self.last_pot = math.nan  # the rig's reference tilt, deg (not an estimator input)
+        self._turn_state = 0  # DiagTurnCompensation (tiltcan.pipeline.turn)
 
     # -- configuration -----------------------------------------------------------
 
@@ -279,6 +280,7 @@ class Pipeline:
             "DiagLoopOverrun": saturate(c.loop_overruns, _BITS16),
             "DiagPotTimeout": int(pot.seen and "pot" in missing),
             "DiagGyroBias": est.gyro_bias,
+            "DiagTurnCompensation": self._turn_state,
             "DiagInvalidFrames": saturate(c.invalid_frames, _BITS16),
             "DiagBusErrors": saturate(c.bus_errors, _BITS8),
             "DiagTxDropped": saturate(c.tx_dropped, _BITS8),

@@ -9,6 +9,8 @@ INPUT_MESSAGES: dict[str, tuple[str, ...]] = {
     "GyroRate": ("GyroRate",),
     "AccelXY": ("AccelX", "AccelY"),
     "PotAngle": ("PotAngle",),
+    "VehicleSpeed": ("VehicleSpeed",),
+    "YawRate": ("YawRate",),
 }
 
 OUTPUT_MESSAGES: dict[str, tuple[str, ...]] = {
@@ -17,6 +19,7 @@ OUTPUT_MESSAGES: dict[str, tuple[str, ...]] = {
     "TiltDiag": (
         "DiagPendulumTimeout", "DiagGyroTimeout", "DiagAccelTimeout", "DiagE2EErrors",
         "DiagFramesLost", "DiagAsinSaturated", "DiagLoopOverrun", "DiagGyroBias",
+        "DiagTurnCompensation",
     ),
     "TiltParams": ("ParamK", "ParamL", "ParamM", "ParamN", "SupervisionCost"),
 }
@@ -24,5 +27,7 @@ OUTPUT_MESSAGES: dict[str, tuple[str, ...]] = {
 SPLITTABLE = frozenset({"TiltAlgorithms", "TiltDiag", "TiltParams"})
 
 TILT_STATUS = {"OK": 0, "DEGRADED": 1, "INVALID": 2, "INIT": 3}
+
+TURN_COMPENSATION = {"OFF": 0, "ACTIVE": 1, "NO_INPUTS": 2}
 
 SNA = "SNA"  # the value-table name of "signal not available"
