@@ -34,6 +34,7 @@ from numpy.typing import ArrayLike, NDArray
 from tiltcan.errors import SimulationError
 from tiltcan.sim.motions import Motion
 from tiltcan.sim.rig import Rig
+from tiltcan.sim.vehicle import turn_lateral, yaw_rate_squared
 from tiltcan.sim.vibration import BaseVibration
 
 Array = NDArray[np.float64]
@@ -116,9 +117,17 @@ def integrate(
     theta, theta_dot, theta_ddot = motion(half)
     bax, bay = vibration.at(half)
     ax, ay = pivot_acceleration(rig, theta, theta_dot, theta_ddot, bax, bay)
+    moving = getattr(motion, "plane", None) is not None
+    if moving:  # a vehicle on a path: centripetal acceleration of P2 (V1, V2)
+        ax = ax + turn_lateral(motion, half, theta, 0.0, rig.l12)
     k_grav = rig.mass * rig.cg_distance / rig.inertia  # 1/m
     gy_l = ((rig.gravity + ay) * k_grav).tolist()
     ax_l = (ax * k_grav).tolist()
+    # centrifugal torque on the pendulum's own mass in the yawing frame (V3):
+    # m l_p^2 r^2 sin psi cos psi, for a bob whose in-plane inertia about its CG is isotropic
+    k_cf = rig.mass * rig.cg_distance**2 / rig.inertia
+    cf = (k_cf * yaw_rate_squared(motion, half)) if moving else np.zeros_like(half)
+    cf_l = cf.tolist()
     thd_l = theta_dot.tolist()
     th_l = theta.tolist()
     c_i = rig.damping / rig.inertia
@@ -135,18 +144,22 @@ def integrate(
         stop = min(n, done + _CHUNK)
         for i in range(done, stop):
             j = 2 * i
-            g0, x0, r0 = gy_l[j], ax_l[j], thd_l[j]
-            g1, x1, r1 = gy_l[j + 1], ax_l[j + 1], thd_l[j + 1]
-            g2, x2, r2 = gy_l[j + 2], ax_l[j + 2], thd_l[j + 2]
-            a1 = -g0 * sin(p) - x0 * cos(p) - c_i * (w - r0)
+            g0, x0, r0, q0 = gy_l[j], ax_l[j], thd_l[j], cf_l[j]
+            g1, x1, r1, q1 = gy_l[j + 1], ax_l[j + 1], thd_l[j + 1], cf_l[j + 1]
+            g2, x2, r2, q2 = gy_l[j + 2], ax_l[j + 2], thd_l[j + 2], cf_l[j + 2]
+            sn, cs = sin(p), cos(p)
+            a1 = -g0 * sn - x0 * cs + q0 * sn * cs - c_i * (w - r0)
             pp, wp = p + h2 * w, w + h2 * a1
-            a2 = -g1 * sin(pp) - x1 * cos(pp) - c_i * (wp - r1)
+            sn, cs = sin(pp), cos(pp)
+            a2 = -g1 * sn - x1 * cs + q1 * sn * cs - c_i * (wp - r1)
             w2 = w + h2 * a2
             pp = p + h2 * wp
-            a3 = -g1 * sin(pp) - x1 * cos(pp) - c_i * (w2 - r1)
+            sn, cs = sin(pp), cos(pp)
+            a3 = -g1 * sn - x1 * cs + q1 * sn * cs - c_i * (w2 - r1)
             w3 = w + h * a3
             pp = p + h * w2
-            a4 = -g2 * sin(pp) - x2 * cos(pp) - c_i * (w3 - r2)
+            sn, cs = sin(pp), cos(pp)
+            a4 = -g2 * sn - x2 * cs + q2 * sn * cs - c_i * (w3 - r2)
             p_old = p
             p += h6 * (w + 2.0 * wp + 2.0 * w2 + w3)
             w += h6 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
@@ -175,6 +188,7 @@ def integrate(
     k = rig.mass * rig.cg_distance / rig.inertia
     psi_ddot = (
         -k * ((rig.gravity + ay[grid]) * np.sin(psi) + ax[grid] * np.cos(psi))
+        + cf[grid] * np.sin(psi) * np.cos(psi)
         - c_i * (omega - thd)
     )
     return Trajectory(step, half[grid], th, thd, thdd, psi, omega, psi_ddot)

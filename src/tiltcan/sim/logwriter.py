@@ -56,6 +56,8 @@ def _streams(result: SimResult) -> list[tuple[str, np.ndarray, np.ndarray, dict[
         ("GyroRate", result.gyro_t, result.gyro_seq, {"GyroRate": result.gyro_dps}),
         ("AccelXY", result.accel_t, result.accel_seq, {"AccelX": result.accel_x, "AccelY": result.accel_y}),
         ("PotAngle", result.pot_t, result.pot_seq, {"PotAngle": result.pot_deg}),
+        ("VehicleSpeed", result.speed_t, result.speed_seq, {"VehicleSpeed": result.speed_mps}),
+        ("YawRate", result.yaw_t, result.yaw_seq, {"YawRate": result.yaw_dps}),
     ]
     return [s for s in streams if s[1].size]
 
@@ -202,7 +204,10 @@ def write_truth(result: SimResult, path: str | Path) -> Path:
 
     Arrays: ``t`` (s), ``theta_deg``, ``theta_dot_dps``, ``theta_ddot_dps2``,
     ``phi_deg`` (true pendulum angle relative to the body), ``psi_deg``,
-    ``pivot_ax``, ``pivot_ay`` (m/s^2); scalars ``rig_<field>`` (SI),
+    ``pivot_ax``, ``pivot_ay`` (m/s^2); on a vehicle also ``speed_mps``, ``yaw_rate_dps``
+    (the path's turn rate about the world vertical) and ``apparent_vertical_deg`` (the
+    direction of the specific force at P2: what the pendulum hangs along); ``theta_deg`` is
+    always the true lean against gravity; scalars ``rig_<field>`` (SI),
     ``normalised_damping`` (s), ``normalised_inertia`` (s^2), ``seed``,
     ``seconds``; strings ``scenario``, ``vibration``, ``rig_json``,
     ``sensors_json``, ``faults_json``.
@@ -218,6 +223,8 @@ def write_truth(result: SimResult, path: str | Path) -> Path:
         "psi_deg": result.psi_deg,
         "pivot_ax": result.pivot_ax,
         "pivot_ay": result.pivot_ay,
+        **({"speed_mps": result.true_speed_mps, "yaw_rate_dps": result.true_yaw_rate_dps,
+            "apparent_vertical_deg": result.apparent_vertical_deg} if result.true_speed_mps.size else {}),
         "normalised_damping": np.float64(norm["damping"]),
         "normalised_inertia": np.float64(norm["inertia"]),
         "seed": np.int64(result.seed),

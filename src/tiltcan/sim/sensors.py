@@ -85,11 +85,35 @@ class PotSpec:
 
 
 @dataclass(frozen=True)
+class SpeedSpec:
+    """Wheel speed (ABS node): the mean speed over the last sample period (distance counted
+    by the wheel's teeth over the period), quantised; lag = half the period + latency."""
+
+    timing: Timing = field(default_factory=lambda: Timing(rate_hz=50.0, latency_s=0.002, jitter_s=0.002,
+                                                          clock_ppm=60.0))
+    resolution_mps: float = 1.0 / 36.0  # 0.1 km/h, a typical wheel-speed signal's step
+    scale: float = 1.0  # measured / true: 1.3 = a rear wheel spinning 30 % fast
+
+
+@dataclass(frozen=True)
+class YawSpec:
+    """Yaw gyro on the body's up axis: r cos(theta) + bias + white noise, saturating at full scale."""
+
+    timing: Timing = field(default_factory=lambda: Timing(rate_hz=100.0, latency_s=0.001, jitter_s=0.001,
+                                                          clock_ppm=-30.0))
+    bias_dps: float = 0.3
+    noise_density_dps_per_sqrt_hz: float = 0.01
+    full_scale_dps: float = 250.0
+
+
+@dataclass(frozen=True)
 class SensorSuite:
     pendulum: EncoderSpec = field(default_factory=EncoderSpec)
     gyro: GyroSpec = field(default_factory=GyroSpec)
     accel: AccelSpec = field(default_factory=AccelSpec)
     pot: PotSpec | None = field(default_factory=PotSpec)
+    speed: SpeedSpec | None = None  # a vehicle's optional inputs (None on a test rig)
+    yaw: YawSpec | None = None
 
     def validate(self) -> SensorSuite:
         self.pendulum.timing.validate("pendulum")
@@ -97,6 +121,10 @@ class SensorSuite:
         self.accel.timing.validate("accel")
         if self.pot is not None:
             self.pot.timing.validate("pot")
+        if self.speed is not None:
+            self.speed.timing.validate("speed")
+        if self.yaw is not None:
+            self.yaw.timing.validate("yaw")
         if not 4 <= self.pendulum.bits <= 24:
             raise SimulationError(f"pendulum: bits must be in [4, 24], got {self.pendulum.bits!r}")
         return self
@@ -185,6 +213,22 @@ def accel_reading(spec: AccelSpec, fx: Array, fy: Array, rng: np.random.Generato
         fx + spec.bias_x_ms2 + rng.normal(0.0, sigma, fx.size),
         fy + spec.bias_y_ms2 + rng.normal(0.0, sigma, fy.size),
     )
+
+
+def speed_reading(spec: SpeedSpec, sample_t: Array, grid_t: Array, grid_v: Array) -> Array:
+    """Wheel speed, m/s: distance over the last period / period, times ``scale``, quantised."""
+    dist = np.concatenate(([0.0], np.cumsum(0.5 * (grid_v[1:] + grid_v[:-1]) * np.diff(grid_t))))
+    period = 1.0 / spec.timing.rate_hz
+    travelled = np.interp(sample_t, grid_t, dist) - np.interp(sample_t - period, grid_t, dist)
+    mean = spec.scale * travelled / period
+    return np.maximum(np.round(mean / spec.resolution_mps) * spec.resolution_mps, 0.0)
+
+
+def yaw_reading(spec: YawSpec, yaw_body: Array, rng: np.random.Generator) -> Array:
+    """Yaw gyro, deg/s: the body-up component of the body's rate (r cos theta) + bias + noise, clipped."""
+    sigma = spec.noise_density_dps_per_sqrt_hz * math.sqrt(spec.timing.rate_hz / 2.0)
+    value = np.degrees(yaw_body) + spec.bias_dps + rng.normal(0.0, sigma, yaw_body.size)
+    return np.clip(value, -spec.full_scale_dps, spec.full_scale_dps)
 
 
 def pot_reading(spec: PotSpec, theta: Array, rng: np.random.Generator) -> Array:

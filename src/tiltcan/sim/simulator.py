@@ -14,6 +14,7 @@ from tiltcan.sim import sensors as S
 from tiltcan.sim.dynamics import DEFAULT_STEP, Trajectory, integrate, pivot_acceleration
 from tiltcan.sim.rig import Rig
 from tiltcan.sim.scenarios import get_scenario
+from tiltcan.sim.vehicle import apparent_vertical, turn_lateral
 from tiltcan.sim.vibration import generate, parse_vibration
 
 Array = NDArray[np.float64]
@@ -69,6 +70,18 @@ class SimResult:
     pot_seq: IntArray
     pot_sample_t: Array
     trajectory: Trajectory = field(repr=False)
+    # a vehicle's optional inputs and its path truth (empty on a test rig)
+    speed_t: Array = field(default_factory=lambda: np.zeros(0))
+    speed_mps: Array = field(default_factory=lambda: np.zeros(0))
+    speed_seq: IntArray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    speed_sample_t: Array = field(default_factory=lambda: np.zeros(0))
+    yaw_t: Array = field(default_factory=lambda: np.zeros(0))
+    yaw_dps: Array = field(default_factory=lambda: np.zeros(0))
+    yaw_seq: IntArray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    yaw_sample_t: Array = field(default_factory=lambda: np.zeros(0))
+    true_speed_mps: Array = field(default_factory=lambda: np.zeros(0))  # on the truth grid t
+    true_yaw_rate_dps: Array = field(default_factory=lambda: np.zeros(0))  # r, about the world vertical
+    apparent_vertical_deg: Array = field(default_factory=lambda: np.zeros(0))  # direction of f at P2
 
     def truth_at(self, t: Array) -> Array:
         """True tilt, deg, at arbitrary times (linear interpolation of the fine grid)."""
@@ -104,7 +117,7 @@ def simulate(
     suite = (sensors or spec.sensors).validate()
     frame_faults = (faults or spec.faults).validate()
 
-    streams = [np.random.default_rng(s) for s in np.random.SeedSequence(int(seed)).spawn(10)]
+    streams = [np.random.default_rng(s) for s in np.random.SeedSequence(int(seed)).spawn(12)]
     motion = spec.motion(seconds, int(seed))
     base = generate(profile, seconds, streams[0])
     traj = integrate(rig, motion, base, seconds, step=step, progress=progress)
@@ -112,7 +125,11 @@ def simulate(
     def physics(t: Array) -> tuple[Array, Array, Array, Array, Array, Array]:
         th, thd, thdd = motion(t)
         bax, bay = base.at(t)
+        if moving:  # the path's lateral acceleration at the IMU (docs/physics.md, V1-V2)
+            bax = bax + turn_lateral(motion, t, th, rig.accel_lever_x, rig.accel_lever_y)
         return th, thd, thdd, bax, bay, traj.psi_at(t)
+
+    moving = getattr(motion, "plane", None) is not None
 
     # pendulum encoder
     enc = S.schedule(suite.pendulum.timing, seconds, streams[1])
@@ -142,6 +159,23 @@ def simulate(
 
     bax, bay = base.at(traj.t)
     pax, pay = pivot_acceleration(rig, traj.theta, traj.theta_dot, traj.theta_ddot, bax, bay)
+    vehicle: dict[str, Array] = {}
+    if moving:
+        pax = pax + turn_lateral(motion, traj.t, traj.theta, 0.0, rig.l12)
+        v, r = motion.plane(traj.t)  # type: ignore[attr-defined]
+        vehicle.update(true_speed_mps=v, true_yaw_rate_dps=np.degrees(r),
+                       apparent_vertical_deg=np.degrees(apparent_vertical(motion, traj.t, traj.theta, rig.l12,
+                                                                          rig.gravity)))
+        if suite.speed is not None:
+            spd = S.schedule(suite.speed.timing, seconds, streams[9])
+            vehicle.update(speed_t=spd.receive_t, speed_seq=spd.seq, speed_sample_t=spd.sample_t,
+                           speed_mps=S.speed_reading(suite.speed, spd.sample_t, traj.t, v))
+        if suite.yaw is not None:
+            yw = S.schedule(suite.yaw.timing, seconds, streams[10])
+            th_y = motion(yw.sample_t)[0]
+            r_y = motion.plane(yw.sample_t)[1]  # type: ignore[attr-defined]
+            vehicle.update(yaw_t=yw.receive_t, yaw_seq=yw.seq, yaw_sample_t=yw.sample_t,
+                           yaw_dps=S.yaw_reading(suite.yaw, r_y * np.cos(th_y), streams[11]))
     return SimResult(
         scenario=scenario,
         seconds=seconds,
@@ -176,4 +210,5 @@ def simulate(
         pot_seq=pot.seq,
         pot_sample_t=pot.sample_t,
         trajectory=traj,
+        **vehicle,
     )
