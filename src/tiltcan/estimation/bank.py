@@ -18,6 +18,7 @@ from tiltcan.estimation.kalman import TiltKalman
 from tiltcan.estimation.output_filter import OutputFilter
 from tiltcan.estimation.pendulum_model import PendulumModel
 from tiltcan.estimation.settings import ESTIMATORS, MEASUREMENTS, EstimationSettings
+from tiltcan.estimation.turn import TurnCompensation
 
 _NAN = math.nan
 _isfinite = math.isfinite
@@ -96,6 +97,7 @@ class EstimatorBank:
         self._kalman = TiltKalman(settings.kalman)
         self._pmodel = PendulumModel(settings.pendulum)
         self._filter: OutputFilter | None = None
+        self.turn: TurnCompensation | None = None  # VehicleSpeed x YawRate (estimation.turn.enabled)
         self._apply(settings)
         self.supervision_updates = 0
         self.supervision_cost = _NAN
@@ -122,6 +124,12 @@ class EstimatorBank:
         self._z_accel = m == "accel"
         self._kalman.configure(s.kalman)
         self._pmodel.configure(s.pendulum)
+        if not s.turn.enabled:
+            self.turn = None
+        elif self.turn is None:
+            self.turn = TurnCompensation(s.turn, s.pendulum)
+        else:
+            self.turn.configure(s.turn, s.pendulum)
         of = s.output_filter
         if not of.enabled:
             self._filter = None
@@ -157,6 +165,10 @@ class EstimatorBank:
         if self._filter is not None:
             self._filter.advance(t, self._held())
         pch.push(t, phi_deg)
+        turn = self.turn
+        if turn is not None:  # the apparent vertical's tilt: beta for inversions, LP(beta) for the model
+            turn.advance(t, self._kalman.angle)
+            beta, beta_lp = turn.beta, turn.beta_lp
         alg = self._alg
         phi_d, phi_dd = pch.phi_d, pch.phi_dd
         if phi_dd == phi_dd:  # the window is full
@@ -181,7 +193,14 @@ class EstimatorBank:
         if c1:
             self._asin_saturated = True
         i = self._z_index
-        if i >= 0:
+        if turn is not None:
+            alg[0] += beta
+            alg[1] += beta
+            alg[2] += beta
+            self._model += beta_lp
+            if i >= 0:
+                self._kalman.on_measurement(t, (phi_deg + beta_lp, alg[0], alg[1], alg[2], self._model)[i])
+        elif i >= 0:
             self._kalman.on_measurement(t, (phi_deg, alg[0], alg[1], alg[2], self._model)[i])
 
     def on_gyro(self, t: float, rate_dps: float) -> None:
@@ -202,8 +221,22 @@ class EstimatorBank:
             self._filter.advance(t, self._held())
         self._accel_t = t
         self._accel = theta = accel_tilt(ax, ay)  # eq. 1
+        turn = self.turn
+        if turn is not None:
+            turn.on_accel(t, ax, ay)
+            self._accel = theta = theta + turn.beta  # the accelerometer has no dynamics: beta itself
         if self._z_accel:
             self._kalman.on_measurement(t, theta)
+
+    def on_speed(self, t: float, speed_mps: float) -> None:
+        """VehicleSpeed sample (m/s); used only with ``estimation.turn.enabled``."""
+        if self.turn is not None:
+            self.turn.on_speed(t, speed_mps)
+
+    def on_yaw(self, t: float, yaw_dps: float) -> None:
+        """YawRate sample (deg/s, body up axis); used only with ``estimation.turn.enabled``."""
+        if self.turn is not None:
+            self.turn.on_yaw(t, yaw_dps)
 
     # -- outputs ------------------------------------------------------------------
 

@@ -74,6 +74,55 @@ class OutputFilterSettings:
 
 
 @dataclass(frozen=True)
+class TurnSettings:
+    """Turn compensation by VehicleSpeed x YawRate (docs/physics.md, "On a moving vehicle")."""
+
+    enabled: bool = setting(
+        False,
+        doc="VehicleSpeed and YawRate are configured inputs: correct the apparent vertical the pendulum, "
+            "the accelerometer and the Kalman measurement see in a turn by the centripetal term v r; "
+            "false = OFF, the pendulum-only behaviour (DiagTurnCompensation OFF)",
+    )
+    speed_lag_s: float = setting(
+        0.01, unit="s", min=0.0, max=1.0,
+        doc="lag of the speed signal behind the wheel (averaging, filtering, latency); the speed is "
+            "extrapolated over it with its own slope (0.01 = half the period of a 50 Hz wheel speed)",
+    )
+    stale_s: float = setting(
+        0.1, unit="s", min=0.005, max=10.0,
+        doc="a speed or yaw-rate sample older than this is stale: compensation off (NO_INPUTS)",
+    )
+    moving_speed: float = setting(
+        1.0, unit="m/s", min=0.0, max=100.0,
+        doc="without compensation TiltStatus is DEGRADED while the speed last seen is above this "
+            "(OK when known to be below it: stationary)",
+    )
+    max_lateral_accel: float = setting(
+        12.0, unit="m/s^2", min=0.1, max=100.0,
+        doc="a centripetal v r above this is implausible (beyond tyre grip): compensation off, counted",
+    )
+    max_speed_rate: float = setting(
+        15.0, unit="m/s^2", min=0.1, max=1000.0,
+        doc="a wheel speed changing faster than this is a slipping or locking wheel: compensation off "
+            "for hold_s, counted",
+    )
+    yaw_full_scale: float = setting(
+        245.0, unit="deg/s", min=1.0, max=1000.0,
+        doc="a yaw rate at or beyond this is a saturated (spinning) gyro: compensation off, counted",
+    )
+    max_force_mismatch: float = setting(
+        0.25, unit="m/s^2", min=0.0, max=100.0,
+        doc="the accelerometer's mean specific force |f| must agree with sqrt(g^2 + (v r)^2) to this "
+            "(2 s means, g as measured on the straights, for 0.5 s; catches a speed or yaw rate wrong "
+            "by a scale, e.g. a slipping wheel); 0 = no check",
+    )
+    hold_s: float = setting(
+        1.0, unit="s", min=0.0, max=60.0,
+        doc="after an implausible sample compensation stays off this long",
+    )
+
+
+@dataclass(frozen=True)
 class EstimationSettings:
     primary: str = setting("kalman", choices=ESTIMATORS, doc="estimator sent as TiltAngle")
     gap_s: float = setting(
@@ -86,3 +135,5 @@ class EstimationSettings:
     alg3: Alg3Settings = field(default_factory=Alg3Settings)
     kalman: KalmanSettings = field(default_factory=KalmanSettings)
     output_filter: OutputFilterSettings = field(default_factory=OutputFilterSettings)
+    turn: TurnSettings = field(default_factory=TurnSettings)
+

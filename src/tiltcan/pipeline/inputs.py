@@ -14,6 +14,8 @@ INPUT_MESSAGE = {
     "gyro": "GyroRate",
     "accel": "AccelXY",
     "pot": "PotAngle",
+    "speed": "VehicleSpeed",  # optional: used only with estimation.turn.enabled
+    "yaw": "YawRate",
 }
 DEADLINE_PERIODS = 3.0  # default deadline: 3 x the observed period
 _PERIOD_SMOOTHING = 0.05  # weight of a new interval in the period estimate

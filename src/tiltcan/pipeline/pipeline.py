@@ -20,6 +20,7 @@ from tiltcan.estimation import EstimatorBank, Estimates, requires
 from tiltcan.pipeline.diagnostics import Counters, saturate
 from tiltcan.pipeline.inputs import INPUT_MESSAGE, InputStore
 from tiltcan.pipeline.schedule import OutputSchedule
+from tiltcan.pipeline import turn as turn_diag
 from tiltcan.wire import Codec
 from tiltcan.wire.contract import TILT_STATUS
 from tiltcan.wire.e2e import CounterVerdict
@@ -64,7 +65,8 @@ class Pipeline:
             self.codec.message(msg).frame_id: name for name, msg in INPUT_MESSAGE.items()
         }
         self.input_ids = frozenset(self._input_of_id)
-        sinks = {"pendulum": self._to_pendulum, "gyro": self._to_gyro, "accel": self._to_accel, "pot": self._to_pot}
+        sinks = {"pendulum": self._to_pendulum, "gyro": self._to_gyro, "accel": self._to_accel, "pot": self._to_pot,
+                 "speed": self._to_speed, "yaw": self._to_yaw}
         # Per input ID: (input name, its state, where its values go), one lookup per frame.
         self._routes = {fid: (n, self.inputs[n], sinks[n]) for fid, n in self._input_of_id.items()}
         # Frames due together go out in CAN priority order (lowest ID first), as the bus
@@ -172,6 +174,12 @@ class Pipeline:
     def _to_pot(self, t: float, v: dict[str, float]) -> None:
         self.last_pot = v["PotAngle"]
 
+    def _to_speed(self, t: float, v: dict[str, float]) -> None:
+        self.bank.on_speed(t, v["VehicleSpeed"])
+
+    def _to_yaw(self, t: float, v: dict[str, float]) -> None:
+        self.bank.on_yaw(t, v["YawRate"])
+
     # -- bus events from the live loop -----------------------------------------------
 
     def note_overrun(self, ticks: int = 1) -> None:
@@ -224,6 +232,10 @@ class Pipeline:
     def _update_status(self, now: float, est: Estimates) -> None:
         self._missing_now = self._missing(now)
         self._primary_now = primary = est.value(self.settings.estimation.primary)
+        self._turn_state, turn_degraded = turn_diag.turn_state(
+            self.settings.estimation.turn, self.bank.turn, self._missing_now)
+        if self.bank.turn is not None:  # implausible speed / yaw samples, counted by kind
+            self.reasons.update(turn_diag.reasons(self.bank.turn))
         needed_seen = all(self.inputs[n].seen for n in self._needed)
         if not self._initialised:
             if needed_seen and math.isfinite(primary):
@@ -233,7 +245,7 @@ class Pipeline:
                 return
         if self._needed & self._missing_now or not math.isfinite(primary):
             self.status = TILT_STATUS["INVALID"]
-        elif self._optional & self._missing_now:
+        elif self._optional & self._missing_now or turn_degraded:
             self.status = TILT_STATUS["DEGRADED"]
         else:
             self.status = TILT_STATUS["OK"]

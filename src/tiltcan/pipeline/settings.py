@@ -24,6 +24,8 @@ class InputsSettings:
     gyro: InputSettings = field(default_factory=_input)
     accel: InputSettings = field(default_factory=_input)
     pot: InputSettings = field(default_factory=_input)
+    speed: InputSettings = field(default_factory=_input)  # VehicleSpeed (estimation.turn)
+    yaw: InputSettings = field(default_factory=_input)  # YawRate (estimation.turn)
     default_deadline_s: float = setting(
         0.1, unit="s", min=0.001, max=60.0,
         doc="deadline used while an input's period is not yet known (first frames)",

@@ -55,31 +55,36 @@ def _vehicle_sensors(speed_scale: float = 1.0) -> SensorSuite:
 
 
 _EDGE = 0.25  # s, logistic width of the path's curvature changes (10-90 % in 1.1 s)
+_GO = 3.0  # s: every ride starts standing still (engine running), then pulls away at t = 3 s
+
+
+def _pull_away(cruise: float, changes: tuple[tuple[float, float], ...] = ()):
+    """Speed: 0 until ~2 s, up to ``cruise`` m/s around t = 3 s (peak 0.25 cruise / 0.4 m/s^2), then ``changes``."""
+    return levels(0.0, ((_GO, cruise), *changes), 0.4)
 
 
 def _steady_turn(lean_offset_deg: float = 0.0) -> VehicleMotion:
-    """10 m/s; straight, a 30 m radius turn from t = 3 s to 13 s (edge centres), straight again."""
-    return VehicleMotion(levels(10.0, (), _EDGE), levels(0.0, ((3.0, 1 / 30), (13.0, 0.0)), _EDGE),
+    """Pull away to 10 m/s; a 30 m radius turn from t = 6 s to 16 s (edge centres), straight again."""
+    return VehicleMotion(_pull_away(10.0), levels(0.0, ((6.0, 1 / 30), (16.0, 0.0)), _EDGE),
                          lean_offset_deg=lean_offset_deg)
 
 
 def _s_bend() -> VehicleMotion:
-    """10 m/s; right-hand-lean 30 m radius at 3 s, flick to the other side at 7 s, straight at 11 s."""
-    return VehicleMotion(levels(10.0, (), _EDGE),
-                         levels(0.0, ((3.0, 1 / 30), (7.0, -1 / 30), (11.0, 0.0)), _EDGE))
+    """10 m/s; a 30 m radius at 6 s, flick to the other side at 10 s, straight at 14 s."""
+    return VehicleMotion(_pull_away(10.0), levels(0.0, ((6.0, 1 / 30), (10.0, -1 / 30), (14.0, 0.0)), _EDGE))
 
 
 def _roundabout() -> VehicleMotion:
-    """Slow from 10 to 7 m/s, deflect (40 m), three quarters round a 20 m radius, deflect out, speed up."""
-    speed = levels(10.0, ((2.5, 7.0), (18.0, 10.0)), 0.4)
-    curvature = levels(0.0, ((3.0, -1 / 40), (4.5, 1 / 20), (4.5 + 0.75 * 2 * 3.14159 * 20 / 7.0, -1 / 40),
-                             (19.0, 0.0)), _EDGE)
+    """10 m/s, slow to 7, deflect (40 m), three quarters round a 20 m radius, deflect out, speed up."""
+    speed = _pull_away(10.0, ((5.5, 7.0), (21.0, 10.0)))
+    curvature = levels(0.0, ((6.0, -1 / 40), (7.5, 1 / 20), (7.5 + 0.75 * 2 * 3.14159 * 20 / 7.0, -1 / 40),
+                             (22.0, 0.0)), _EDGE)
     return VehicleMotion(speed, curvature)
 
 
 def _braking_turn() -> VehicleMotion:
-    """14 m/s into a 40 m radius (26.5 deg), braking to 7 m/s mid-turn (peak 3.5 m/s^2), out at 13 s."""
-    return VehicleMotion(levels(14.0, ((8.0, 7.0),), 0.5), levels(0.0, ((3.0, 1 / 40), (13.0, 0.0)), _EDGE))
+    """14 m/s into a 40 m radius (26.5 deg) at 6 s, braking to 7 m/s mid-turn (peak 3.5 m/s^2), out at 16 s."""
+    return VehicleMotion(_pull_away(14.0, ((11.0, 7.0),)), levels(0.0, ((6.0, 1 / 40), (16.0, 0.0)), _EDGE))
 
 
 _SIGMOID = Sigmoid(start_deg=0.0, end_deg=20.0, t0=2.0, width=0.15)
@@ -109,19 +114,19 @@ SCENARIOS: dict[str, Scenario] = {
                  "the IMU silent 10-12 s and the encoder silent 20-21.5 s; no potentiometer",
                  lambda sec, seed: rider_lean(sec, seed), "ride", 30.0, _faulty_sensors(),
                  FrameFaults(bad_crc_prob=0.005, counter_jump_prob=0.002, garbage_prob=0.002)),
-        Scenario("turn", "vehicle: straight, a steady turn 10 m/s on 30 m radius (lean 18.8 deg) from 3 to 13 s, "
-                 "straight; riding vibration; VehicleSpeed 50 Hz, YawRate 100 Hz",
-                 lambda sec, seed: _steady_turn(), "ride", 17.0, _vehicle_sensors()),
+        Scenario("turn", "vehicle: stand, pull away, a steady turn 10 m/s on 30 m radius (lean 18.8 deg) from "
+                 "6 to 16 s, straight; riding vibration; VehicleSpeed 50 Hz, YawRate 100 Hz",
+                 lambda sec, seed: _steady_turn(), "ride", 20.0, _vehicle_sensors()),
         Scenario("turn-hang-off", "the steady turn, the rider hanging off: the vehicle leans 6 deg less than "
-                 "coordinated", lambda sec, seed: _steady_turn(-6.0), "ride", 17.0, _vehicle_sensors()),
+                 "coordinated", lambda sec, seed: _steady_turn(-6.0), "ride", 20.0, _vehicle_sensors()),
         Scenario("turn-slip", "the steady turn with the rear wheel's speed 30 % high (spinning)",
-                 lambda sec, seed: _steady_turn(), "ride", 17.0, _vehicle_sensors(1.3)),
-        Scenario("s-bend", "vehicle: S-bend at 10 m/s, 30 m radii (+-18.8 deg), flick at 7 s; riding vibration",
-                 lambda sec, seed: _s_bend(), "ride", 14.0, _vehicle_sensors()),
+                 lambda sec, seed: _steady_turn(), "ride", 20.0, _vehicle_sensors(1.3)),
+        Scenario("s-bend", "vehicle: S-bend at 10 m/s, 30 m radii (+-18.8 deg), flick at 10 s; riding vibration",
+                 lambda sec, seed: _s_bend(), "ride", 17.0, _vehicle_sensors()),
         Scenario("roundabout", "vehicle: slow to 7 m/s, deflect, 3/4 round a 20 m radius (14 deg), out, "
-                 "speed up; riding vibration", lambda sec, seed: _roundabout(), "ride", 22.0, _vehicle_sensors()),
+                 "speed up; riding vibration", lambda sec, seed: _roundabout(), "ride", 25.0, _vehicle_sensors()),
         Scenario("turn-braking", "vehicle: 14 m/s into a 40 m radius (26.5 deg), braking to 7 m/s mid-turn; "
-                 "riding vibration", lambda sec, seed: _braking_turn(), "ride", 16.0, _vehicle_sensors()),
+                 "riding vibration", lambda sec, seed: _braking_turn(), "ride", 19.0, _vehicle_sensors()),
         Scenario("bench", "rider lean with every sensor at 1 kHz (the speed benchmark)",
                  lambda sec, seed: rider_lean(sec, seed), "ride", 60.0, _benchmark_sensors()),
     )

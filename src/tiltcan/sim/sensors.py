@@ -92,6 +92,7 @@ class SpeedSpec:
     timing: Timing = field(default_factory=lambda: Timing(rate_hz=50.0, latency_s=0.002, jitter_s=0.002,
                                                           clock_ppm=60.0))
     resolution_mps: float = 1.0 / 36.0  # 0.1 km/h, a typical wheel-speed signal's step
+    min_mps: float = 0.5  # below this (too few tooth edges per period) the node sends 0
     scale: float = 1.0  # measured / true: 1.3 = a rear wheel spinning 30 % fast
 
 
@@ -102,6 +103,7 @@ class YawSpec:
     timing: Timing = field(default_factory=lambda: Timing(rate_hz=100.0, latency_s=0.001, jitter_s=0.001,
                                                           clock_ppm=-30.0))
     bias_dps: float = 0.3
+    bias_walk_dps_per_sqrt_s: float = 0.005
     noise_density_dps_per_sqrt_hz: float = 0.01
     full_scale_dps: float = 250.0
 
@@ -219,15 +221,22 @@ def speed_reading(spec: SpeedSpec, sample_t: Array, grid_t: Array, grid_v: Array
     """Wheel speed, m/s: distance over the last period / period, times ``scale``, quantised."""
     dist = np.concatenate(([0.0], np.cumsum(0.5 * (grid_v[1:] + grid_v[:-1]) * np.diff(grid_t))))
     period = 1.0 / spec.timing.rate_hz
-    travelled = np.interp(sample_t, grid_t, dist) - np.interp(sample_t - period, grid_t, dist)
+    before = sample_t - period  # before t = 0 the vehicle ran at its initial speed
+    travelled = np.interp(sample_t, grid_t, dist) - np.where(
+        before < grid_t[0], grid_v[0] * (before - grid_t[0]), np.interp(before, grid_t, dist))
     mean = spec.scale * travelled / period
+    mean = np.where(np.abs(mean) < spec.min_mps, 0.0, mean)
     return np.maximum(np.round(mean / spec.resolution_mps) * spec.resolution_mps, 0.0)
 
 
-def yaw_reading(spec: YawSpec, yaw_body: Array, rng: np.random.Generator) -> Array:
-    """Yaw gyro, deg/s: the body-up component of the body's rate (r cos theta) + bias + noise, clipped."""
+def yaw_reading(spec: YawSpec, t: Array, yaw_body: Array, rng: np.random.Generator) -> Array:
+    """Yaw gyro, deg/s: the body-up component of the body's rate (r cos theta) + bias (initial +
+    random walk) + noise, clipped at full scale."""
+    dt = np.diff(t, prepend=t[0] if t.size else 0.0)
+    walk = np.cumsum(rng.normal(0.0, 1.0, t.size) * np.sqrt(np.maximum(dt, 0.0)))
+    bias = spec.bias_dps + spec.bias_walk_dps_per_sqrt_s * walk
     sigma = spec.noise_density_dps_per_sqrt_hz * math.sqrt(spec.timing.rate_hz / 2.0)
-    value = np.degrees(yaw_body) + spec.bias_dps + rng.normal(0.0, sigma, yaw_body.size)
+    value = np.degrees(yaw_body) + bias + rng.normal(0.0, sigma, yaw_body.size)
     return np.clip(value, -spec.full_scale_dps, spec.full_scale_dps)
 
 

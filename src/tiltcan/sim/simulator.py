@@ -175,7 +175,7 @@ def simulate(
             th_y = motion(yw.sample_t)[0]
             r_y = motion.plane(yw.sample_t)[1]  # type: ignore[attr-defined]
             vehicle.update(yaw_t=yw.receive_t, yaw_seq=yw.seq, yaw_sample_t=yw.sample_t,
-                           yaw_dps=S.yaw_reading(suite.yaw, r_y * np.cos(th_y), streams[11]))
+                           yaw_dps=S.yaw_reading(suite.yaw, yw.sample_t, r_y * np.cos(th_y), streams[11]))
     return SimResult(
         scenario=scenario,
         seconds=seconds,
