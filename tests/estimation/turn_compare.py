@@ -11,6 +11,7 @@ against gravity; the first second is skipped.
 * ``kf``: the classic accelerometer + gyro 2-state Kalman filter (angle, bias; Q_angle 0.001,
   Q_bias 0.003, R 0.03 per step, predict and update at every accelerometer sample).
   Compensated: its accelerometer angle plus beta = atan(v r / g), r = YawRate / cos(angle).
+  Every compensated peer takes the yaw bias as tiltcan does (its mean at standstill).
 * ``madgwick``, ``mahony``: the ``ahrs`` package's filters on (GyroRate, pitch, -YawRate) and
   (0, AccelX, AccelY) in ahrs' x-forward/y-left/z-up frame, the pitch-axis rate -YawRate tan(roll)
   from their own roll (the wire has no pitch gyro). Compensated: the centripetal acceleration
@@ -49,6 +50,34 @@ def events(result) -> list[tuple[float, int, float, float]]:
     return ev
 
 
+class StandstillYaw:
+    """The peers' yaw rate, bias-corrected by the same rule as tiltcan's: the mean yaw rate
+    while the wheel speed has read 0 for 0.5 s."""
+
+    def __init__(self) -> None:
+        self.v = self.yaw = math.nan
+        self.still_since = math.nan
+        self.total, self.n, self.bias = 0.0, 0, 0.0
+
+    def on(self, t: float, kind: int, a: float) -> None:
+        if kind == 3:
+            self.v = a
+            if a > 0.0:
+                self.still_since, self.total, self.n = math.nan, 0.0, 0
+            elif self.still_since != self.still_since:
+                self.still_since = t
+        elif kind == 4:
+            self.yaw = a
+            if self.still_since == self.still_since and t - self.still_since >= 0.5:
+                self.total += a
+                self.n += 1
+                self.bias = self.total / self.n
+
+    @property
+    def rate(self) -> float:
+        return self.yaw - self.bias
+
+
 class ClassicKF:
     """The textbook accelerometer + gyro Kalman filter (angle, bias), per-step Q and R."""
 
@@ -60,23 +89,22 @@ class ClassicKF:
         self.P = [[0.0, 0.0], [0.0, 0.0]]
         self.t = math.nan
         self.rate = 0.0
-        self.v = self.yaw = math.nan
+        self.vehicle = StandstillYaw()
 
     def on(self, t: float, kind: int, a: float, b: float) -> None:
         if kind == 1:
             self.rate = a
-        elif kind == 3:
-            self.v = a
-        elif kind == 4:
-            self.yaw = a
+        elif kind >= 3:
+            self.vehicle.on(t, kind, a)
         elif kind == 2:
             z = math.degrees(math.atan2(a, b))
             if self.angle != self.angle:
                 self.angle, self.t = z, t
                 return
-            if self.compensate and self.v == self.v and self.yaw == self.yaw:
-                r = math.radians(self.yaw) / max(math.cos(math.radians(self.angle)), 0.3)
-                z += math.degrees(math.atan(self.v * r / G))
+            veh = self.vehicle
+            if self.compensate and veh.v == veh.v and veh.yaw == veh.yaw:
+                r = math.radians(veh.rate) / max(math.cos(math.radians(self.angle)), 0.3)
+                z += math.degrees(math.atan(veh.v * r / G))
             dt = t - self.t
             self.t = t
             self.angle += dt * (self.rate - self.bias)  # predict
@@ -111,7 +139,7 @@ class AhrsPeer:
         self.q = np.array([1.0, 0.0, 0.0, 0.0])
         self.t = math.nan
         self.rate = 0.0
-        self.v = self.yaw = math.nan
+        self.vehicle = StandstillYaw()
 
     def roll(self) -> float:
         w, x, y, z = self.q
@@ -120,10 +148,8 @@ class AhrsPeer:
     def on(self, t: float, kind: int, a: float, b: float) -> None:
         if kind == 1:
             self.rate = a
-        elif kind == 3:
-            self.v = a
-        elif kind == 4:
-            self.yaw = a
+        elif kind >= 3:
+            self.vehicle.on(t, kind, a)
         elif kind == 2:
             if self.t != self.t:
                 self.t = t
@@ -134,11 +160,12 @@ class AhrsPeer:
                 return
             self.f.Dt = dt
             roll = self.roll()
-            yaw = math.radians(self.yaw) if self.yaw == self.yaw else 0.0
+            veh = self.vehicle
+            yaw = math.radians(veh.rate) if veh.yaw == veh.yaw else 0.0
             gyr = np.array([math.radians(self.rate), -yaw * math.tan(roll), -yaw])
             ax, ay = a, b
-            if self.compensate and self.v == self.v and self.yaw == self.yaw:
-                lat = -self.v * yaw / max(math.cos(roll), 0.3)  # world-lateral centripetal, m/s^2
+            if self.compensate and veh.v == veh.v and veh.yaw == veh.yaw:
+                lat = -veh.v * yaw / max(math.cos(roll), 0.3)  # world-lateral centripetal, m/s^2
                 ax, ay = ax - lat * math.cos(roll), ay + lat * math.sin(roll)
             acc = np.array([0.0, ax, ay])
             self.q = self.f.updateIMU(self.q, gyr=gyr, acc=acc)
