@@ -88,7 +88,9 @@ class TurnCompensation:
         self._pred = math.nan  # 2 s mean of |v r|
         self._pred_t = -math.inf
         self._g_ref = G  # |f| on the straight: gravity as this accelerometer measures it
-        self._mismatch_since = math.nan
+        self._a_start = -math.inf
+        self._mismatch_since = math.nan  # the |f| check's verdict changing since
+        self._force_bad = False
         self._still_since = math.nan  # speed 0 since (standstill: learn the yaw bias)
         self._yaw_sum = 0.0
         self._yaw_n = 0
@@ -115,7 +117,8 @@ class TurnCompensation:
         s = self.settings
         if self._v_t > -math.inf and t - self._v_t <= s.stale_s:
             rate = (v - self._v) / (t - self._v_t)
-            if abs(rate) > s.max_speed_rate:
+            # a wheel speed leaving or reaching its floor (0: too few tooth edges) jumps: not a slip
+            if abs(rate) > s.max_speed_rate and v > 0.0 and self._v > 0.0:
                 self._implausible(t, "speed_rate")
         else:
             self._speeds.clear()
@@ -150,8 +153,10 @@ class TurnCompensation:
             return
         if self._a_t == -math.inf or t - self._a_t > self.settings.stale_s:
             self._fx, self._fy = ax, ay
-        else:
-            w = min((t - self._a_t) / _FORCE_TAU_S, 1.0)
+            self._a_start = t
+        else:  # a plain mean over the first tau, then exponential
+            dt = t - self._a_t
+            w = min(dt / min(_FORCE_TAU_S, t - self._a_start), 1.0)
             self._fx += w * (ax - self._fx)
             self._fy += w * (ay - self._fy)
         self._a_t = t
@@ -166,19 +171,20 @@ class TurnCompensation:
     def advance(self, t: float, theta_deg: float) -> None:
         """beta and LP(beta) at time ``t`` (a pendulum sample), with the current tilt estimate."""
         s = self.settings
-        if not self.fresh(t) or t < self._hold_until:
+        if not self.fresh(t):
+            self._pred, self._force_bad, self._mismatch_since = math.nan, False, math.nan
             self._off()
             return
         cos_t = math.cos(theta_deg * DEG) if theta_deg == theta_deg else 1.0
         r = (self._r - self.yaw_bias) * DEG / max(cos_t, _MAX_COS_TILT)  # turn rate about the vertical, rad/s
         v = max(self._v + self._slope * (s.speed_lag_s + t - self._v_t), 0.0)  # speed now
         centripetal = v * r
-        if abs(centripetal) > s.max_lateral_accel:
-            self._implausible(t, "lateral_accel")
+        self._check_force(t, centripetal)
+        if t < self._hold_until or self._force_bad:
             self._off()
             return
-        if not self._force_consistent(t, centripetal):
-            self._implausible(t, "force_mismatch")
+        if abs(centripetal) > s.max_lateral_accel:
+            self._implausible(t, "lateral_accel")
             self._off()
             return
         sin_t = math.sin(theta_deg * DEG) if theta_deg == theta_deg else 0.0
@@ -188,37 +194,41 @@ class TurnCompensation:
         self.beta_lp = self._lp.step(t, beta, math.sqrt(1.0 + b * b)) * RAD  # V6
         self.active = True
 
-    def _force_consistent(self, t: float, centripetal: float) -> bool:
+    def _check_force(self, t: float, centripetal: float) -> None:
         """The accelerometer's mean |f| against sqrt(g_ref^2 + (v r)^2), both 2 s means.
 
         g_ref is |f| learned on the straights (|v r| small, where |f| does not depend on
         v r to first order), so the accelerometer's scale error and local gravity cancel.
+        A disagreement lasting 0.5 s turns compensation off (counted once) until an
+        agreement has lasted 0.5 s.
         """
         limit = self.settings.max_force_mismatch
-        if limit <= 0.0 or t - self._a_t > self.settings.stale_s:
-            return True  # no accelerometer: no check
+        if limit <= 0.0 or t - self._a_t > self.settings.stale_s or t - self._a_start < _FORCE_TAU_S:
+            return  # no (settled) accelerometer: no check
         if self._pred != self._pred:
             self._pred, self._pred_t = abs(centripetal), t
-            return True
+            return
         dt = t - self._pred_t
         self._pred += min(dt / _FORCE_TAU_S, 1.0) * (abs(centripetal) - self._pred)
         self._pred_t = t
         measured = math.hypot(self._fx, self._fy)
         if self._pred < _STRAIGHT_ACCEL:
             self._g_ref += min(dt / _G_REF_TAU_S, 1.0) * (measured - self._g_ref)
-        if abs(measured - math.hypot(self._g_ref, self._pred)) <= limit:
+        bad = abs(measured - math.hypot(self._g_ref, self._pred)) > limit
+        if bad == self._force_bad:
             self._mismatch_since = math.nan
-            return True
-        if self._mismatch_since != self._mismatch_since:
+        elif self._mismatch_since != self._mismatch_since:
             self._mismatch_since = t
-        return t - self._mismatch_since < _FORCE_PERSIST_S
+        elif t - self._mismatch_since >= _FORCE_PERSIST_S:
+            self._force_bad = bad
+            self._mismatch_since = math.nan
+            if bad:
+                self.counts["force_mismatch"] += 1
 
     def _off(self) -> None:
         self.beta = self.beta_lp = 0.0
         self.active = False
         self._lp.started = False  # restart at the current beta when the inputs return
-        self._pred = math.nan
-        self._mismatch_since = math.nan
 
     @property
     def speed(self) -> float:
