@@ -159,3 +159,17 @@ def test_bank_without_the_setting_has_no_compensator():
     assert bank.turn is None
     bank.on_speed(0.1, 10.0)
     bank.on_yaw(0.1, 5.0)  # ignored, no error
+
+
+def test_wheel_spinning_up_faster_than_a_vehicle_accelerates_is_counted_but_bunched_frames_are_not():
+    comp = TurnCompensation(TurnSettings(enabled=True, max_force_mismatch=0.0), PendulumSettings())
+    for k in range(50):  # 10 m/s at 50 Hz, two frames arriving 1 ms apart now and then
+        t = k * 0.02 + (0.019 if k % 7 == 0 else 0.0)
+        comp.on_speed(t, 10.0 + (1 / 36 if k % 7 == 0 else 0.0))
+    assert comp.counts["speed_rate"] == 0
+    for k in range(10):  # the rear wheel spins up 3 m/s in 0.1 s (30 m/s^2)
+        comp.on_speed(1.0 + k * 0.02, 10.0 + min(3.0, 30.0 * k * 0.02))
+    assert comp.counts["speed_rate"] >= 1
+    comp.on_yaw(1.2, 5.0)
+    comp.advance(1.2, 0.0)
+    assert not comp.active  # held off for hold_s

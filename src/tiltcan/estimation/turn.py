@@ -115,12 +115,7 @@ class TurnCompensation:
         if not (t > self._v_t and math.isfinite(v)):
             return
         s = self.settings
-        if self._v_t > -math.inf and t - self._v_t <= s.stale_s:
-            rate = (v - self._v) / (t - self._v_t)
-            # a wheel speed leaving or reaching its floor (0: too few tooth edges) jumps: not a slip
-            if abs(rate) > s.max_speed_rate and v > 0.0 and self._v > 0.0:
-                self._implausible(t, "speed_rate")
-        else:
+        if not (self._v_t > -math.inf and t - self._v_t <= s.stale_s):
             self._speeds.clear()
         speeds = self._speeds
         speeds.append((t, v))
@@ -128,6 +123,10 @@ class TurnCompensation:
             speeds.popleft()
         t0, v0 = speeds[0]
         self._slope = (v - v0) / (t - t0) if t > t0 else 0.0
+        # the slope over >= 0.1 s (receive-time jitter bunches frames: no rate from two of them);
+        # a wheel speed leaving or reaching its floor (0: too few tooth edges) jumps: not a slip
+        if t - t0 >= 0.5 * _SLOPE_WINDOW_S and abs(self._slope) > s.max_speed_rate and v > 0.0 and v0 > 0.0:
+            self._implausible(t, "speed_rate")
         self._v_t, self._v = t, v
         if v > 0.0:
             self._still_since = math.nan
