@@ -1,0 +1,259 @@
+"""The batch engine: a whole log through the pipeline's semantics, as arrays.
+
+Equivalent to ``run_frames(Pipeline(settings), read_frames(log))``: the ticks are
+the schedule's due times, each taken just before the first frame at or after it
+(or at the final flush); the state a tick sees is that of the frames before it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from tiltcan.errors import LogFormatError
+from tiltcan.logs.process import ProcessReport
+from tiltcan.offline.estimates import FIELDS, sample_estimates
+from tiltcan.offline.frames import FrameArrays
+from tiltcan.offline.inputs import InputResult, run_inputs
+from tiltcan.offline.readers import read_arrays
+from tiltcan.offline.wirevec import MessageLayout, clamp, crc8
+from tiltcan.pipeline import Pipeline
+from tiltcan.pipeline.inputs import DEADLINE_PERIODS, INPUT_MESSAGE
+from tiltcan.wire.contract import SNA, TILT_STATUS
+
+if TYPE_CHECKING:
+    from tiltcan.config import Settings
+
+_F = {name: i for i, name in enumerate(FIELDS)}
+_COUNTER_MODULO = 15
+
+
+@dataclass
+class Outputs:
+    """Output frames in write order."""
+
+    t: np.ndarray
+    fid: np.ndarray
+    data: np.ndarray  # uint8 [N, 8]
+
+
+def ticks(pipe: Pipeline, fa: FrameArrays, start: int | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(tick time, frames fed before it) per tick, and per output row (tick, slot), in order."""
+    empty = np.zeros(0, dtype=np.int64)
+    if start is None:
+        return np.zeros(0), empty, np.zeros((0, 2), dtype=np.int64)
+    t = fa.t
+    t0 = float(t[start])
+    after = np.where(np.isnan(t[start + 1:]), -np.inf, t[start + 1:])
+    running = np.maximum.accumulate(after) if after.size else after
+    horizon = max(t0, float(running[-1])) if running.size else t0
+    slots = pipe.schedule.slots
+    prio = pipe.schedule.priority
+    rank = {name: r for r, name in enumerate(sorted(s.name for s in slots))}
+    due, slot_of = [], []
+    for i, slot in enumerate(slots):
+        k = np.arange(int(np.floor((horizon - t0) / slot.period)) + 2)
+        d = t0 + k * slot.period  # Slot.due: anchor + k * period
+        d = d[d <= horizon]
+        due.append(d)
+        slot_of.append(np.full(d.size, i))
+    d = np.concatenate(due)
+    s = np.concatenate(slot_of)
+    keys_p = np.array([prio.get(slots[i].name, 0) for i in range(len(slots))])[s]
+    keys_n = np.array([rank[slots[i].name] for i in range(len(slots))])[s]
+    order = np.lexsort((keys_n, keys_p, d))
+    d, s = d[order], s[order]
+    tick_t, tick_of_row = np.unique(d, return_inverse=True)
+    fed = np.searchsorted(running, tick_t, side="left") + start + 1
+    last = t[-1]
+    keep_tick = (fed < len(t)) | (tick_t <= last)  # the rest are neither reached nor flushed
+    fed = np.minimum(fed, len(t))
+    n_keep = int(keep_tick.sum())  # ticks are in time order: the kept ones come first
+    rows = np.stack([tick_of_row, s], axis=1)
+    rows = rows[tick_of_row < n_keep]
+    return tick_t[:n_keep], fed[:n_keep], rows
+
+
+def _at(stream_index: np.ndarray, fed: np.ndarray) -> np.ndarray:
+    """Per tick, the position of the stream's last accepted frame before it (-1: none)."""
+    return np.searchsorted(stream_index, fed, side="left") - 1
+
+
+def run_arrays(fa: FrameArrays, settings: "Settings", pipe: Pipeline | None = None) -> tuple[Outputs, InputResult]:
+    pipe = pipe if pipe is not None else Pipeline(settings)
+    inputs = run_inputs(fa, pipe.codec, pipe.inputs.inputs)
+    tick_t, fed, rows = ticks(pipe, fa, inputs.start)
+    n_ticks = tick_t.size
+    est, asin = sample_estimates(settings.estimation, inputs.streams, fed)
+    started = float(fa.t[inputs.start]) if inputs.start is not None else 0.0
+    missing, seen = {}, {}
+    for name in INPUT_MESSAGE:
+        stream, state = inputs.streams[name], pipe.inputs[name]
+        k = _at(stream.index, fed)
+        seen[name] = k >= 0
+        kk = np.maximum(k, 0)
+        last = np.where(seen[name], stream.t[kk] if stream.t.size else started, started)
+        period = np.where(seen[name], stream.period[kk] if stream.period.size else np.nan, np.nan)
+        if state.settings.deadline_s > 0:
+            deadline = np.full(n_ticks, state.settings.deadline_s)
+        else:
+            deadline = np.where(np.isnan(period), state.default_deadline, DEADLINE_PERIODS * period)
+        missing[name] = tick_t - last > deadline
+    primary = est[:, _F[settings.estimation.primary]] if n_ticks else np.zeros(0)
+    status = _status(pipe, primary, missing, seen, n_ticks)
+    cum = {k: np.concatenate(([0], np.cumsum(v)))[fed] for k, v in inputs.events.items()}
+    ctx = _Context(pipe, est, status, primary, missing, seen, cum, asin)
+    return _encode(pipe, tick_t, rows, ctx), inputs
+
+
+def _status(pipe: Pipeline, primary: np.ndarray, missing: dict, seen: dict, n: int) -> np.ndarray:
+    """Pipeline._update_status per tick: INIT until the needed inputs came and the primary is
+    finite, then INVALID / DEGRADED / OK."""
+    needed, optional = pipe._needed, pipe._optional  # noqa: SLF001
+    finite = np.isfinite(primary)
+    ready = finite.copy()
+    for name in needed:
+        ready &= seen[name]
+    initialised = np.cumsum(ready) > 0
+    lacks_needed = np.zeros(n, dtype=bool)
+    for name in needed:
+        lacks_needed |= missing[name]
+    lacks_optional = np.zeros(n, dtype=bool)
+    for name in optional:
+        lacks_optional |= missing[name]
+    status = np.where(lacks_needed | ~finite, TILT_STATUS["INVALID"],
+                      np.where(lacks_optional, TILT_STATUS["DEGRADED"], TILT_STATUS["OK"]))
+    return np.where(initialised, status, TILT_STATUS["INIT"])
+
+
+@dataclass
+class _Context:
+    pipe: Pipeline
+    est: np.ndarray
+    status: np.ndarray
+    primary: np.ndarray
+    missing: dict
+    seen: dict
+    cum: dict
+    asin: np.ndarray
+
+
+def _signals(name: str, j: np.ndarray, diag_asin: np.ndarray | None, ctx: _Context) -> dict[str, np.ndarray]:
+    """The builders of Pipeline, per tick index ``j`` of each row of message ``name``."""
+    est, miss = ctx.est, ctx.missing
+    if name == "TiltEstimate":
+        ok = (ctx.status[j] == TILT_STATUS["OK"]) | (ctx.status[j] == TILT_STATUS["DEGRADED"])
+        gyro_ok = ~miss["gyro"][j] & ctx.seen["gyro"][j]
+        return {"TiltStatus": ctx.status[j].astype(np.float64),
+                "TiltAngle": np.where(ok, ctx.primary[j], np.nan),
+                "TiltRate": np.where(gyro_ok, est[j, _F["rate"]], np.nan)}
+    if name.startswith("TiltAlgorithms"):
+        out = {}
+        for signal in ctx.pipe.codec.message(name).signals:
+            estimator = _ALGORITHM_SIGNALS.get(signal.name)
+            if estimator is None:
+                continue
+            gone = np.zeros(j.size, dtype=bool)
+            for needed in ctx.pipe._requires[estimator]:  # noqa: SLF001
+                gone |= miss[needed][j]
+            out[signal.name] = np.where(gone, np.nan, est[j, _F[estimator]])
+        return out
+    if name.startswith("TiltDiag"):
+        c = ctx.cum
+        zero = np.zeros(j.size)
+        return {
+            "DiagPendulumTimeout": miss["pendulum"][j].astype(np.float64),
+            "DiagGyroTimeout": miss["gyro"][j].astype(np.float64),
+            "DiagAccelTimeout": miss["accel"][j].astype(np.float64),
+            "DiagAsinSaturated": diag_asin.astype(np.float64),  # type: ignore[union-attr]
+            "DiagE2EErrors": np.minimum(c["e2e_errors"][j], 0xFFFF).astype(np.float64),
+            "DiagFramesLost": np.minimum(c["frames_lost"][j], 0xFFFF).astype(np.float64),
+            "DiagLoopOverrun": zero,
+            "DiagPotTimeout": (ctx.seen["pot"][j] & miss["pot"][j]).astype(np.float64),
+            "DiagGyroBias": est[j, _F["gyro_bias"]],
+            "DiagInvalidFrames": np.minimum(c["invalid_frames"][j], 0xFFFF).astype(np.float64),
+            "DiagBusErrors": np.minimum(c["bus_errors"][j], 0xFF).astype(np.float64),
+            "DiagTxDropped": zero,
+        }
+    if name.startswith("TiltParams"):
+        return {"ParamK": est[j, _F["k"]], "ParamL": est[j, _F["l"]], "ParamM": est[j, _F["m"]],
+                "ParamN": est[j, _F["n"]], "SupervisionCost": est[j, _F["supervision_cost"]],
+                "SupervisionUpdates": est[j, _F["supervision_updates"]]}
+    raise LogFormatError(f"batch engine: no content defined for output {name}")
+
+
+_ALGORITHM_SIGNALS = {"TiltAccel": "accel", "TiltPendulum": "pendulum", "TiltAlg1": "alg1",
+                      "TiltAlg2": "alg2", "TiltAlg3": "alg3", "TiltKalman": "kalman"}
+
+
+def _diag_latch(rows: np.ndarray, names: list[str], asin: np.ndarray) -> np.ndarray:
+    """DiagAsinSaturated per row: the ticks' flags latched since the previous diag frame
+    (each diag frame built takes and clears the latch)."""
+    flags_upto = np.cumsum(asin)  # flags taken at ticks 0..j
+    is_diag = np.array([names[s].startswith("TiltDiag") for s in rows[:, 1]], dtype=bool)
+    diag_rows = np.flatnonzero(is_diag)
+    at = flags_upto[rows[diag_rows, 0]] if diag_rows.size else np.zeros(0, dtype=np.int64)
+    before = np.concatenate(([0], at[:-1]))
+    latch = np.zeros(rows.shape[0], dtype=bool)
+    latch[diag_rows] = at - before > 0
+    return latch
+
+
+def _encode(pipe: Pipeline, tick_t: np.ndarray, rows: np.ndarray, ctx: _Context) -> Outputs:
+    names = [s.name for s in pipe.schedule.slots]
+    n = rows.shape[0]
+    data = np.zeros((n, 8), dtype=np.uint8)
+    fid = np.zeros(n, dtype=np.int64)
+    latch = _diag_latch(rows, names, ctx.asin) if n else np.zeros(0, dtype=bool)
+    codec = pipe.codec
+    for s, name in enumerate(names):
+        sel = np.flatnonzero(rows[:, 1] == s)
+        if not sel.size:
+            continue
+        j = rows[sel, 0]
+        message, crc_name, counter_name, clamps = codec._encoders[name]  # noqa: SLF001
+        signals = _signals(name, j, latch[sel], ctx)
+        values, sna = {}, {}
+        for sig, lo, hi, not_finite in clamps:
+            if sig in signals:
+                values[sig], mask = clamp(signals[sig], lo, hi, not_finite == SNA)
+                if mask is not None:
+                    sna[sig] = mask
+        if counter_name is not None:
+            values[counter_name] = (np.arange(sel.size) % _COUNTER_MODULO).astype(np.float64)
+        if crc_name is not None:
+            values[crc_name] = np.zeros(sel.size)
+        payload = MessageLayout(message).encode(values, sna)
+        if crc_name is not None:
+            payload[:, 0] = crc8(message.frame_id, payload)
+        data[sel] = payload
+        fid[sel] = message.frame_id
+    return Outputs(tick_t[rows[:, 0]] if n else np.zeros(0), fid, data)
+
+
+def process_log_batch(source: Path | str, target: Path | str, settings: "Settings") -> ProcessReport:
+    """:func:`tiltcan.logs.process_log`, as arrays; the same output bytes and report."""
+    from tiltcan.offline.writers import OutputWriter
+
+    writer = OutputWriter(target)  # checks the output folder before reading, as the stream does
+    fa = read_arrays(source)
+    if len(fa) == 0:
+        writer.write(Outputs(np.zeros(0), np.zeros(0, dtype=np.int64), np.zeros((0, 8), np.uint8)), None)
+        raise LogFormatError(f"input log {source}: no CAN frames in it (empty, or not a {Path(source).suffix} log)")
+    pipe = Pipeline(settings)
+    out, inputs = run_arrays(fa, settings, pipe)
+    writer.write(out, fa.first_channel)
+    report = ProcessReport(frames_in=len(fa), frames_out=int(out.t.size))
+    finite = fa.t
+    report.first_time, report.last_time = float(finite[0]), float(finite[-1])
+    counters = pipe.counters
+    for key, v in inputs.events.items():
+        setattr(counters, key, int(v.sum()))
+    counters.frames_in = len(fa)
+    counters.frames_out = int(out.t.size)
+    report.counters = counters.as_dict()
+    report.reasons = dict(sorted(inputs.reasons.items()))
+    return report

@@ -1,0 +1,149 @@
+"""The pipeline's input stage over arrays: route, shape, E2E, values, counters, store.
+
+Frame-independent checks (ID, DLC, CRC, SNA, range) are vectorised. The alive
+counter and the time-going-back check depend on what was accepted before, per input;
+they run in one loop per input over the frames that passed, through the same
+:class:`InputState` and :class:`CounterTracker` objects the streaming pipeline uses.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from tiltcan.offline.frames import FrameArrays
+from tiltcan.offline.wirevec import MessageLayout, crc8
+from tiltcan.pipeline.inputs import INPUT_MESSAGE, InputState
+from tiltcan.wire.e2e import CounterVerdict
+
+_REJECTED = (CounterVerdict.REPEATED, CounterVerdict.INVALID)
+
+
+@dataclass
+class InputStream:
+    """One input's accepted frames: file index, time, the store's period after each, values."""
+
+    name: str
+    index: np.ndarray
+    t: np.ndarray
+    period: np.ndarray
+    values: dict[str, np.ndarray]
+
+
+@dataclass
+class InputResult:
+    streams: dict[str, InputStream]
+    start: int | None               # index of the frame that starts the schedule
+    events: dict[str, np.ndarray]   # per counter, int64 per frame (added at that frame)
+    reasons: dict[str, int] = field(default_factory=dict)
+
+
+def _count(reasons: dict[str, int], reason: str, n: int = 1) -> None:
+    if n:
+        reasons[reason] = reasons.get(reason, 0) + n
+
+
+def run_inputs(fa: FrameArrays, codec: object, inputs: dict[str, InputState]) -> InputResult:
+    """Every frame through the input stage, as ``Pipeline.feed`` would take them in order."""
+    n = len(fa)
+    ev = {k: np.zeros(n, dtype=np.int64) for k in ("e2e_errors", "frames_lost", "invalid_frames",
+                                                  "ignored_frames", "bus_errors", "inputs_used")}
+    reasons: dict[str, int] = {}
+    ev["bus_errors"][fa.err] = 1
+    route = np.full(n, -1, dtype=np.int64)
+    names = list(INPUT_MESSAGE)
+    for k, name in enumerate(names):
+        route[(fa.fid == codec.message(INPUT_MESSAGE[name]).frame_id) & ~fa.ext] = k  # type: ignore[attr-defined]
+    route[fa.err] = -1
+    ev["ignored_frames"][(route < 0) & ~fa.err] = 1
+    finite = np.isfinite(fa.t)
+    routed_ok = np.flatnonzero((route >= 0) & finite)
+    start = int(routed_ok[0]) if routed_ok.size else None
+    streams = {}
+    for k, name in enumerate(names):
+        sel = route == k
+        bad_t = np.flatnonzero(sel & ~finite)
+        ev["invalid_frames"][bad_t] = 1
+        _count(reasons, f"{name}: timestamp not finite", bad_t.size)
+        streams[name] = _one_input(fa, np.flatnonzero(sel & finite), name, codec, inputs[name], ev, reasons)
+    return InputResult(streams, start, ev, reasons)
+
+
+def _one_input(fa: FrameArrays, idx: np.ndarray, name: str, codec: object, state: InputState,
+               ev: dict[str, np.ndarray], reasons: dict[str, int]) -> InputStream:
+    message = codec.message(INPUT_MESSAGE[name])  # type: ignore[attr-defined]
+    layout = MessageLayout(message)
+    length = message.length
+    # the frame's shape (Codec.decode's order: kind, then DLC)
+    remote = fa.rtr[idx]
+    _reject(ev, reasons, "invalid_frames", idx[remote], f"{name}: remote frame")
+    idx = idx[~remote]
+    wrong = fa.nbytes[idx] != length
+    for nb in np.unique(fa.nbytes[idx][wrong]):
+        _reject(ev, reasons, "invalid_frames", idx[wrong & (fa.nbytes[idx] == nb)],
+                f"{name}: DLC {int(nb)}, {message.name} has {length}")
+    idx = idx[~wrong]
+    data = fa.data[idx]
+    crc_name, counter_name = codec._e2e[message.name]  # type: ignore[attr-defined]  # noqa: SLF001
+    protected = crc_name is not None
+    e2e_on = state.settings.e2e
+    if protected and e2e_on:
+        bad = crc8(message.frame_id, data) != data[:, 0]
+        _reject(ev, reasons, "e2e_errors", idx[bad], f"{name}: bad CRC")
+        idx, data = idx[~bad], data[~bad]
+    # values: SNA, then range, signal by signal (the first failure names the frame)
+    words = MessageLayout.words(data)
+    values = {}
+    ok = np.ones(idx.size, dtype=bool)
+    for lim in codec._checked[message.name]:  # type: ignore[attr-defined]  # noqa: SLF001
+        v = layout.signals[lim.name].scaled(layout.signals[lim.name].raw(words))
+        values[lim.name] = v
+        is_sna = (v == lim.sna) if lim.sna is not None else np.zeros(v.shape, dtype=bool)
+        out = ~is_sna & ~((lim.minimum <= v) & (v <= lim.maximum))
+        _reject(ev, reasons, "invalid_frames", idx[ok & is_sna], f"{name}: {lim.name} is SNA")
+        for j in np.flatnonzero(ok & out):
+            reason = f"{lim.name}={float(v[j]):g} outside [{lim.minimum:g}, {lim.maximum:g}]"
+            _reject(ev, reasons, "invalid_frames", idx[j:j + 1], f"{name}: {reason.split(':')[0]}")
+        ok &= ~is_sna & ~out
+    idx = idx[ok]
+    values = {k: v[ok] for k, v in values.items()}
+    counters = (data[ok, 1] & 0x0F).astype(np.int64) if protected else None
+    keep = _sequential(fa.t[idx], counters if e2e_on else None, idx, name, state, ev, reasons)
+    index = idx[keep[0]]
+    ev["inputs_used"][index] = 1
+    return InputStream(name, index, fa.t[index], keep[1], {k: v[keep[0]] for k, v in values.items()})
+
+
+def _reject(ev: dict[str, np.ndarray], reasons: dict[str, int], counter: str, where: np.ndarray, reason: str) -> None:
+    ev[counter][where] += 1
+    _count(reasons, reason, int(where.size))
+
+
+def _sequential(t: np.ndarray, counters: np.ndarray | None, idx: np.ndarray, name: str, state: InputState,
+                ev: dict[str, np.ndarray], reasons: dict[str, int]) -> tuple[np.ndarray, np.ndarray]:
+    """The counter check and the store, in order (Pipeline.feed after decode)."""
+    accepted = np.zeros(t.size, dtype=bool)
+    periods = []
+    tracker = state.counter
+    lost = ev["frames_lost"]
+    accept = state.accept
+    ts = t.tolist()
+    cs = counters.tolist() if counters is not None else None
+    for j, tj in enumerate(ts):
+        if cs is not None:
+            period = state.period
+            elapsed = (tj - state.last_time) / period if period > 0.0 else None
+            result = tracker.update(cs[j], elapsed)
+            if result.verdict in _REJECTED:
+                _reject(ev, reasons, "e2e_errors", idx[j:j + 1], f"{name}: counter {result.verdict.value}")
+                continue
+            if result.lost:
+                lost[idx[j]] += result.lost
+        if state.frames and tj < state.last_time:
+            _reject(ev, reasons, "invalid_frames", idx[j:j + 1], f"{name}: timestamp went back")
+            continue
+        accept(tj)
+        accepted[j] = True
+        periods.append(state.period)
+    return accepted, np.asarray(periods, dtype=np.float64)

@@ -1,0 +1,188 @@
+"""Whole logs into :class:`FrameArrays`, numpy on the raw text or bytes.
+
+candump ``-L`` text and BLF have numpy parsers for their canonical shapes (what
+candump, python-can and tiltcan write). Anything else in such a file (FD, remote or
+error frames, odd spacing, garbage lines, BLF objects of other types) sends the whole
+file to python-can's reader, the one the streaming path uses, so both paths read the
+same frames and fail with the same error. ASC, CSV and TRC go through python-can.
+"""
+
+from __future__ import annotations
+
+import zlib
+from pathlib import Path
+
+import numpy as np
+
+from tiltcan.errors import LogFormatError
+from tiltcan.offline.frames import FrameArrays
+
+_HEX = np.full(256, -1, dtype=np.int16)
+for _i, _c in enumerate(b"0123456789abcdef"):
+    _HEX[_c] = _i
+for _i, _c in enumerate(b"ABCDEF"):
+    _HEX[_c] = 10 + _i
+_TS_OK = np.zeros(256, dtype=bool)
+_TS_OK[list(b"0123456789.")] = True
+
+
+def read_arrays(path: Path | str) -> FrameArrays:
+    """Every frame of the log at ``path``, as arrays (same frames as ``read_frames``)."""
+    path = Path(path)
+    suffix = path.suffix.lower()
+    arrays = None
+    if path.is_file():
+        try:
+            if suffix == ".log":
+                arrays = parse_candump(path.read_bytes())
+            elif suffix == ".blf":
+                arrays = _read_blf(path)
+        except OSError as exc:
+            raise LogFormatError(f"input log {path}: cannot open: {exc.strerror or exc}") from exc
+    if arrays is None:  # not canonical, or a format without a numpy parser: python-can
+        from tiltcan.logs.formats import read_frames
+
+        arrays = FrameArrays.from_messages(read_frames(path))
+    return arrays
+
+
+def _gather(buf: np.ndarray, start: np.ndarray, width: np.ndarray, cols: int) -> np.ndarray:
+    """Bytes ``buf[start : start + width]`` per row, zero-padded to ``cols`` columns."""
+    j = np.arange(cols)
+    idx = start[:, None] + j
+    inside = j < width[:, None]
+    out = buf[np.minimum(idx, buf.size - 1)]
+    out[~inside] = 0
+    return out
+
+
+def parse_candump(raw: bytes) -> FrameArrays | None:
+    """candump ``-L`` lines ``(T) CHANNEL ID#DATA [R|T]`` into arrays; None if any line is
+    of another shape (then python-can reads the file)."""
+    buf = np.frombuffer(raw, dtype=np.uint8)
+    n_total = buf.size
+    if n_total == 0:
+        return None
+    nl = np.flatnonzero(buf == 10)
+    starts = np.concatenate(([0], nl + 1))
+    ends = np.concatenate((nl, [n_total]))
+    keep = ends > starts
+    starts, ends = starts[keep], ends[keep]
+    n = starts.size
+    if n == 0 or not (buf[starts] == 40).all():  # every line starts with "("
+        return None
+    spaces = np.flatnonzero(buf == 32)
+    closes = np.flatnonzero(buf == 41)
+    hashes = np.flatnonzero(buf == 35)
+    first_space = np.searchsorted(spaces, starts)
+    n_spaces = np.searchsorted(spaces, ends) - first_space
+    if not ((n_spaces == 2) | (n_spaces == 3)).all():
+        return None
+    ci = np.searchsorted(closes, starts)
+    hi = np.searchsorted(hashes, starts)
+    if not ((np.searchsorted(closes, ends) - ci == 1).all() and (np.searchsorted(hashes, ends) - hi == 1).all()):
+        return None
+    close, hash_ = closes[ci], hashes[hi]
+    s1 = spaces[first_space]
+    s2 = spaces[np.minimum(first_space + 1, spaces.size - 1)]
+    three = n_spaces == 3
+    s3 = np.where(three, spaces[np.minimum(first_space + 2, spaces.size - 1)], ends)
+    if not ((s1 == close + 1) & (s2 > s1 + 1) & (hash_ == s2 + 4) & (s3 > hash_)).all():
+        return None  # ID of 3 digits; extended/error IDs go to python-can
+    if three.any():
+        flag = buf[np.minimum(s3 + 1, n_total - 1)]
+        if not ((ends[three] == s3[three] + 2).all() and np.isin(flag[three], list(b"RTrt")).all()):
+            return None
+    ts_width = close - starts - 1
+    if (ts_width <= 0).any() or ts_width.max() > 40:
+        return None
+    ts_bytes = _gather(buf, starts + 1, ts_width, int(ts_width.max()))
+    if not (_TS_OK[ts_bytes] | (ts_bytes == 0)).all() or not ((ts_bytes == 46).sum(axis=1) <= 1).all():
+        return None
+    t = ts_bytes.view(f"S{ts_bytes.shape[1]}").ravel().astype(np.float64)
+    id_nib = _HEX[_gather(buf, s2 + 1, np.full(n, 3), 3)]
+    hex_width = s3 - hash_ - 1
+    if (id_nib < 0).any() or (hex_width % 2).any() or (hex_width > 16).any():
+        return None
+    data_nib = _HEX[_gather(buf, hash_ + 1, hex_width, 16)]
+    inside = np.arange(16) < hex_width[:, None]
+    if (data_nib[inside] < 0).any():
+        return None
+    data_nib[~inside] = 0
+    data = (data_nib[:, 0::2] * 16 + data_nib[:, 1::2]).astype(np.uint8)
+    fid = (id_nib[:, 0].astype(np.int64) << 8) | (id_nib[:, 1] << 4) | id_nib[:, 2]
+    channel = raw[s1[0] + 1 : s2[0]].decode("ascii", "replace")
+    zeros = np.zeros(n, dtype=bool)
+    return FrameArrays(t, fid, zeros, zeros.copy(), zeros.copy(), (hex_width // 2).astype(np.int64), data,
+                       int(channel) if channel.isdigit() else channel)
+
+
+# BLF object layout (python-can's writer: header v1 + CAN_MESSAGE, 48 bytes, no padding)
+_OBJ_SIZE = 48
+_LOG_CONTAINER = 10
+_CAN_MESSAGE, _CAN_MESSAGE2 = 1, 86
+
+
+def _read_blf(path: Path) -> FrameArrays | None:
+    import struct
+
+    from can.io.blf import BLFReader
+
+    try:
+        reader = BLFReader(str(path))
+    except Exception:  # the streaming reader reports it (same error text)
+        return None
+    try:
+        start = reader.start_timestamp
+        rest = reader.file.read()
+    finally:
+        reader.stop()
+    chunks = []
+    pos = 0
+    while pos + 16 <= len(rest):
+        sig, _hs, _hv, size, kind = struct.unpack_from("<4sHHLL", rest, pos)
+        if sig != b"LOBJ" or size < 32 or pos + size > len(rest):
+            return None
+        if kind == _LOG_CONTAINER:
+            method = struct.unpack_from("<H", rest, pos + 16)[0]
+            body = rest[pos + 32 : pos + size]
+            if method == 0:
+                chunks.append(body)
+            elif method == 2:
+                try:
+                    chunks.append(zlib.decompressobj().decompress(body))
+                except zlib.error:
+                    return None
+            else:
+                return None
+        pos += size + size % 4
+    if pos != len(rest):
+        return None
+    blob = b"".join(chunks)
+    if len(blob) % _OBJ_SIZE:
+        return None
+    objs = np.frombuffer(blob, dtype=np.uint8).reshape(-1, _OBJ_SIZE)
+    n = objs.shape[0]
+    if n == 0:
+        return None
+    head = objs[:, :16].copy().view("<u4")  # sig, hs|hv, size, type
+    if not ((head[:, 0] == 0x4A424F4C) & (head[:, 1] == (1 << 16) | 32) & (head[:, 2] == _OBJ_SIZE)).all():
+        return None
+    if not np.isin(head[:, 3], (_CAN_MESSAGE, _CAN_MESSAGE2)).all():
+        return None
+    tflags = objs[:, 16:20].copy().view("<u4").ravel()
+    ticks = objs[:, 24:32].copy().view("<u8").ravel()
+    if ticks.max() >= 2**53:
+        return None
+    # python-can: float(Decimal(ticks) * 1e-5 or 1e-9) + start; an IEEE division by the
+    # exact 1e5 / 1e9 is the same correctly rounded value
+    t = np.where(tflags == 1, ticks / 1e5, ticks / 1e9) + start
+    channel = objs[:, 32:34].copy().view("<u2").ravel().astype(np.int64) - 1
+    mflags = objs[:, 34]
+    dlc = objs[:, 35].astype(np.int64)
+    can_id = objs[:, 36:40].copy().view("<u4").ravel().astype(np.int64)
+    nbytes = np.minimum(dlc, 8)
+    data = objs[:, 40:48].copy()
+    data[np.arange(8) >= nbytes[:, None]] = 0
+    return FrameArrays(t, can_id & 0x1FFFFFFF, (can_id & 0x80000000) != 0, np.zeros(n, dtype=bool),
+                       (mflags & 0x80) != 0, nbytes, data, int(channel[0]))

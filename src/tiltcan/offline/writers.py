@@ -1,0 +1,61 @@
+"""Output arrays to a log: candump ``-L`` text in bulk, other formats through
+:class:`tiltcan.logs.FrameWriter` (python-can's writers, as the streaming path)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from tiltcan.errors import LogFormatError
+from tiltcan.logs.formats import WRITE_SUFFIXES, _suffix
+
+if TYPE_CHECKING:
+    from tiltcan.offline.engine import Outputs
+
+
+class OutputWriter:
+    def __init__(self, path: Path | str) -> None:
+        self.path = Path(path)
+        self.suffix = _suffix(self.path, WRITE_SUFFIXES, "output log")
+        if not self.path.parent.is_dir():
+            raise LogFormatError(f"output log {self.path}: folder {self.path.parent} does not exist")
+
+    def write(self, out: "Outputs", channel: object) -> None:
+        if self.suffix == ".log":
+            self._write_candump(out, channel)
+        else:
+            self._write_python_can(out, channel)
+
+    def _write_candump(self, out: "Outputs", channel: object) -> None:
+        """As python-can's CanutilsLogWriter (channel vcan0 by default, canN for a number,
+        a timestamp never below the previous one, received frames flagged R)."""
+        name = "vcan0" if channel is None else channel
+        if isinstance(name, int) or (isinstance(name, str) and name.isdigit()):
+            name = f"can{name}"
+        t = np.maximum.accumulate(out.t) if out.t.size else out.t
+        hexes = out.data.tobytes().hex().upper()
+        lines = [
+            f"({ts:f}) {name} {fid:03X}#{hexes[16 * i:16 * i + 16]} R\n"
+            for i, (ts, fid) in enumerate(zip(t.tolist(), out.fid.tolist()))
+        ]
+        try:
+            with open(self.path, "w") as fh:
+                fh.write("".join(lines))
+        except OSError as exc:
+            raise LogFormatError(f"output log {self.path}: cannot write: {exc.strerror or exc}") from exc
+
+    def _write_python_can(self, out: "Outputs", channel: object) -> None:
+        import can
+
+        from tiltcan.logs.formats import FrameWriter
+
+        with FrameWriter(self.path) as writer:
+            data = out.data
+            for i, (ts, fid) in enumerate(zip(out.t.tolist(), out.fid.tolist())):
+                msg = can.Message(timestamp=ts, arbitration_id=fid, is_extended_id=False, dlc=8,
+                                  data=bytearray(data[i].tobytes()))
+                if channel is not None:
+                    msg.channel = channel
+                writer.write(msg)
