@@ -1,4 +1,4 @@
-"""``tiltcan process IN -o OUT``: run the pipeline over a recorded log."""
+"""``tiltcan process LOG [LOG ...] -o OUT``: run the pipeline over recorded logs."""
 
 from __future__ import annotations
 
@@ -13,22 +13,33 @@ from tiltcan.cli.common import add_settings_options, settings_from_args
 if TYPE_CHECKING:  # the CLI imports every subcommand to build its parser: keep that cheap
     from rich.console import Console
 
+    from tiltcan.fleet.jobs import LogResult
     from tiltcan.logs import ProcessReport
 
 
 def add_subparser(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
         "process",
-        help="run the estimators over a recorded CAN log",
+        help="run the estimators over recorded CAN logs",
         description=(
-            "Run the pipeline over a recorded log (candump -L .log, .asc, .blf, .csv, .trc), "
-            "driven by the log's timestamps, and write the output frames to OUT "
-            "(format by extension, timestamps in the input's time base)."
+            "Run the pipeline over recorded logs (candump -L .log, .asc, .blf, .csv, .trc), "
+            "driven by each log's timestamps, and write the output frames to OUT "
+            "(format by extension, timestamps in the input's time base). With several logs, "
+            "OUT is a folder and each output keeps its input's file name. Paths may be fsspec "
+            "URLs (s3://...) where the filesystem package is installed."
         ),
     )
-    parser.add_argument("input", type=Path, metavar="IN", help="input CAN log")
-    parser.add_argument("-o", "--output", type=Path, required=True, metavar="OUT", help="output CAN log")
-    parser.add_argument("-q", "--quiet", action="store_true", help="no summary on stderr")
+    parser.add_argument("input", nargs="+", metavar="LOG", help="input CAN log(s)")
+    parser.add_argument("-o", "--output", required=True, metavar="OUT",
+                        help="output CAN log (one input) or folder (several)")
+    parser.add_argument("--engine", choices=("batch", "stream"), default="batch",
+                        help="batch: whole logs as arrays (default); stream: frame by frame, as 'run' does. "
+                             "Same output bytes")
+    parser.add_argument("-j", "--jobs", type=int, metavar="N", help="logs processed in parallel (default: cores)")
+    parser.add_argument("--dask", metavar="ADDRESS", help="run the logs on a Dask cluster (scheduler address, "
+                        "or 'local' for a LocalCluster of --jobs workers); needs the fleet extra")
+    parser.add_argument("--json", action="store_true", help="print the summary as JSON on stdout")
+    parser.add_argument("-q", "--quiet", action="store_true", help="no summary or progress on stderr")
     add_settings_options(parser)
     parser.set_defaults(func=_do_process)
 
@@ -52,17 +63,87 @@ def print_report(report: "ProcessReport", console: "Console") -> None:
         console.print(rejected)
 
 
+def _same_file(a: str, b: str) -> bool:
+    from tiltcan.fleet.remote import is_url
+
+    if is_url(a) or is_url(b):
+        return a == b
+    return Path(a).resolve() == Path(b).resolve()
+
+
 def _do_process(args: argparse.Namespace) -> int:
+    from tiltcan.errors import ConfigError, LogFormatError
+
     settings = settings_from_args(args)
-    if args.input.resolve() == args.output.resolve():
-        from tiltcan.errors import LogFormatError
+    inputs = [str(p) for p in args.input]
+    if args.jobs is not None and args.jobs < 1:
+        raise ConfigError(f"--jobs {args.jobs}: must be at least 1")
+    if len(inputs) == 1 and args.dask is None and not args.json:
+        return _single(inputs[0], args, settings)
+    from tiltcan.fleet.jobs import output_paths
+    from tiltcan.fleet.remote import is_url
 
+    many = len(inputs) > 1 or (not is_url(args.output) and Path(args.output).is_dir())
+    if many and not is_url(args.output):
+        out = Path(args.output)
+        if out.exists() and not out.is_dir():
+            raise LogFormatError(f"output {out}: several input logs need OUT to be a folder")
+        if not out.parent.is_dir():
+            raise LogFormatError(f"output {out}: folder {out.parent} does not exist")
+        out.mkdir(exist_ok=True)
+    outputs = output_paths(inputs, args.output, many)
+    for src, dst in zip(inputs, outputs):
+        if _same_file(src, dst):
+            raise LogFormatError(f"output log {dst}: is the input log {src}; choose another folder")
+    return _many(list(zip(inputs, outputs)), args, settings)
+
+
+def _single(source: str, args: argparse.Namespace, settings) -> int:  # type: ignore[no-untyped-def]
+    from tiltcan.errors import LogFormatError
+
+    if _same_file(source, args.output):
         raise LogFormatError(f"output log {args.output}: is the input log; choose another file")
-    from rich.console import Console
+    from tiltcan.fleet.jobs import run_engine
+    from tiltcan.fleet.remote import local_copy, published
 
-    from tiltcan.logs import process_log
-
-    report = process_log(args.input, args.output, settings)
+    with local_copy(source) as src, published(args.output) as dst:
+        report = run_engine(src, dst, settings, args.engine)
     if not args.quiet:
+        from rich.console import Console
+
         print_report(report, Console(file=sys.stderr))
     return 0
+
+
+def _many(jobs: list[tuple[str, str]], args: argparse.Namespace, settings) -> int:  # type: ignore[no-untyped-def]
+    import json
+    import time
+
+    from tiltcan.fleet.jobs import default_jobs, failed, run_local
+    from tiltcan.fleet.progress import progress_for
+
+    workers = args.jobs or default_jobs()
+    t0 = time.perf_counter()
+    with progress_for(len(jobs), quiet=args.quiet) as advance:
+        if args.dask:
+            from tiltcan.fleet.dask_jobs import run_dask
+
+            results = run_dask(jobs, settings, args.engine, args.dask, workers, advance)
+        else:
+            results = run_local(jobs, settings, args.engine, workers, advance)
+    wall = time.perf_counter() - t0
+    from tiltcan.fleet.summary import summary_json, summary_table
+
+    if args.json:
+        json.dump(summary_json(results, wall), sys.stdout, indent=2)
+        print()
+    if not args.quiet:
+        from rich.console import Console
+
+        console = Console(file=sys.stderr)
+        console.print(summary_table(results, wall))
+    bad = failed(results)
+    if bad and not args.quiet:
+        for r in bad:
+            print(f"tiltcan process: {r.input}: skipped: {r.error}", file=sys.stderr)
+    return 1 if bad else 0
