@@ -82,12 +82,15 @@ def _at(stream_index: np.ndarray, fed: np.ndarray) -> np.ndarray:
     return np.searchsorted(stream_index, fed, side="left") - 1
 
 
-def run_arrays(fa: FrameArrays, settings: "Settings", pipe: Pipeline | None = None) -> tuple[Outputs, InputResult]:
+def run_arrays(fa: FrameArrays, settings: "Settings", pipe: Pipeline | None = None,
+               estimators: str = "auto") -> tuple[Outputs, InputResult]:
+    """The output frames of ``fa``; ``estimators``: auto | twins | replay (see offline.estimates)."""
     pipe = pipe if pipe is not None else Pipeline(settings)
     inputs = run_inputs(fa, pipe.codec, pipe.inputs.inputs)
     tick_t, fed, rows = ticks(pipe, fa, inputs.start)
     n_ticks = tick_t.size
-    est, asin = sample_estimates(settings.estimation, inputs.streams, fed)
+    est, asin, used = sample_estimates(settings.estimation, inputs.streams, fed, estimators)
+    inputs.estimators = used
     started = float(fa.t[inputs.start]) if inputs.start is not None else 0.0
     missing, seen = {}, {}
     for name in INPUT_MESSAGE:

@@ -3,9 +3,14 @@
 :func:`sample_estimates` takes the accepted samples of every input (arrival order is
 the file index) and the tick positions (how many frames were fed before each tick),
 and returns the bank's :class:`Estimates` at every tick plus the asin flag each tick
-took. Today it replays the samples through the streaming :class:`EstimatorBank`
-in a tight loop over plain floats (exact by construction); the batch twins of
-issue 9 replace the body, not the interface.
+took.
+
+Two ways, one result. The batch twins (``tiltcan.estimation.batch``, issue 9) agree
+with the streaming bank to 1e-9 deg, not to the last bit; the output is quantised
+(0.001 deg), so a twin's value is used only when every value that gets encoded is
+clear of a rounding boundary of its signal by more than that tolerance. Otherwise
+(and for settings the twins do not model) the samples are replayed through the
+streaming :class:`EstimatorBank` in a tight loop: exact by construction.
 """
 
 from __future__ import annotations
@@ -22,35 +27,94 @@ if TYPE_CHECKING:
 
 FIELDS = Estimates._fields
 _KIND = {"pendulum": 0, "gyro": 1, "accel": 2}
+TWIN_TOLERANCE_DEG = 1e-9  # tests/estimation/test_batch.py: twins vs the streaming bank
+_ENCODED = ("accel", "pendulum", "alg1", "alg2", "alg3", "kalman", "rate", "gyro_bias")
+_SCALE = 0.001  # deg and deg/s of TiltEstimate, TiltAlgorithms*, DiagGyroBias
+
+
+class _Events:
+    """Accepted samples of the bank's inputs, merged in arrival (file) order."""
+
+    def __init__(self, streams: "dict[str, InputStream]") -> None:
+        parts = []
+        for name, kind in _KIND.items():
+            s = streams[name]
+            if name == "accel":
+                a, b = s.values["AccelX"], s.values["AccelY"]
+            else:
+                a = s.values["PendulumAngle" if name == "pendulum" else "GyroRate"]
+                b = np.full(a.size, np.nan)
+            parts.append((s.index, np.full(s.index.size, kind, dtype=np.int8), s.t, a, b))
+        index = np.concatenate([p[0] for p in parts])
+        order = np.argsort(index, kind="stable")
+        self.index = index[order]
+        self.kind = np.concatenate([p[1] for p in parts])[order]
+        self.t = np.concatenate([p[2] for p in parts])[order]
+        self.a = np.concatenate([p[3] for p in parts])[order]
+        self.b = np.concatenate([p[4] for p in parts])[order]
 
 
 def sample_estimates(settings: "EstimationSettings", streams: "dict[str, InputStream]",
-                     ticks_at: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(estimates [n_ticks, len(FIELDS)] float64, asin flag per tick bool)."""
-    bank = EstimatorBank(settings)
-    parts = []
-    for name, kind in _KIND.items():
-        s = streams[name]
-        if name == "accel":
-            a, b = s.values["AccelX"], s.values["AccelY"]
+                     ticks_at: np.ndarray, engine: str = "auto") -> tuple[np.ndarray, np.ndarray, str]:
+    """(estimates [n_ticks, len(FIELDS)], asin flag per tick, which engine gave them).
+
+    ``engine``: "auto" (twins when provably exact, else replay), "twins" or "replay"."""
+    ev = _Events(streams)
+    fed_before = np.searchsorted(ev.index, ticks_at, side="left")  # events fed before each tick
+    if engine != "replay":
+        twin = _twins(settings, ev, fed_before)
+        if twin is not None and (engine == "twins" or _clear_of_boundaries(twin[0])):
+            return twin[0], twin[1], "twins"
+    est, asin = _replay(settings, ev, fed_before)
+    return est, asin, "replay"
+
+
+def _twins(settings: "EstimationSettings", ev: _Events,
+           fed_before: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    from tiltcan.estimation.batch import BatchInputs, run_batch
+
+    res = run_batch(settings, BatchInputs.from_events(ev.kind, ev.t, ev.a, ev.b))
+    e = fed_before - 1
+    seen = e >= 0
+    ee = np.maximum(e, 0)
+    initial = EstimatorBank(settings).estimates()
+    n = fed_before.size
+    est = np.empty((n, len(FIELDS)))
+    for i, name in enumerate(FIELDS):
+        if name in res.values:
+            v = res.values[name]
+            est[:, i] = np.where(seen, v[ee] if v.size else np.nan, getattr(initial, name))
         else:
-            a = s.values["PendulumAngle" if name == "pendulum" else "GyroRate"]
-            b = np.zeros_like(a)
-        parts.append((s.index, np.full(s.index.size, kind), s.t, a, b))
-    index = np.concatenate([p[0] for p in parts])
-    order = np.argsort(index, kind="stable")
-    kinds = np.concatenate([p[1] for p in parts])[order].tolist()
-    ts = np.concatenate([p[2] for p in parts])[order].tolist()
-    va = np.concatenate([p[3] for p in parts])[order].tolist()
-    vb = np.concatenate([p[4] for p in parts])[order].tolist()
-    # ticks_at[j] frames fed before tick j -> events fed before tick j
-    fed_before = np.searchsorted(index[order], ticks_at, side="left").tolist()
+            est[:, i] = float(getattr(initial, name))
+    k, l, m, nn = res.alg3_params
+    for name, value in (("k", k), ("l", l), ("m", m), ("n", nn)):
+        est[:, FIELDS.index(name)] = value
+    count = np.concatenate(([0], np.cumsum(res.clipped)))
+    c = count[fed_before]
+    asin = c > np.concatenate(([0], c[:-1]))
+    return est, asin
+
+
+def _clear_of_boundaries(est: np.ndarray) -> bool:
+    """True if no encoded value is within the twins' tolerance of a rounding boundary."""
+    margin = 2 * TWIN_TOLERANCE_DEG / _SCALE
+    for name in _ENCODED:
+        x = est[:, FIELDS.index(name)]
+        x = x[np.isfinite(x)] / _SCALE
+        if (np.abs(x - np.floor(x) - 0.5) < margin).any():
+            return False
+    return True
+
+
+def _replay(settings: "EstimationSettings", ev: _Events, fed_before: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The streaming bank fed the same samples; read at every tick."""
+    bank = EstimatorBank(settings)
+    kinds, ts, va, vb = ev.kind.tolist(), ev.t.tolist(), ev.a.tolist(), ev.b.tolist()
     on_p, on_g, on_a = bank.on_pendulum, bank.on_gyro, bank.on_accel
-    out = []
-    flags = []
     estimates, take = bank.estimates, bank.take_asin_saturated
+    out, flags = [], []
     e = 0
-    for stop in fed_before:
+    for stop in fed_before.tolist():
         while e < stop:
             k = kinds[e]
             if k == 0:

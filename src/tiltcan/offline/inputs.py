@@ -14,8 +14,8 @@ import numpy as np
 
 from tiltcan.offline.frames import FrameArrays
 from tiltcan.offline.wirevec import MessageLayout, crc8
-from tiltcan.pipeline.inputs import INPUT_MESSAGE, InputState
-from tiltcan.wire.e2e import CounterVerdict
+from tiltcan.pipeline.inputs import _GAP_PERIODS, _PERIOD_SMOOTHING, INPUT_MESSAGE, InputState
+from tiltcan.wire.e2e import COUNTER_INVALID, COUNTER_MODULO, CounterVerdict
 
 _REJECTED = (CounterVerdict.REPEATED, CounterVerdict.INVALID)
 
@@ -37,6 +37,7 @@ class InputResult:
     start: int | None               # index of the frame that starts the schedule
     events: dict[str, np.ndarray]   # per counter, int64 per frame (added at that frame)
     reasons: dict[str, int] = field(default_factory=dict)
+    estimators: str = ""             # which way the estimates were computed (twins | replay)
 
 
 def _count(reasons: dict[str, int], reason: str, n: int = 1) -> None:
@@ -123,6 +124,9 @@ def _reject(ev: dict[str, np.ndarray], reasons: dict[str, int], counter: str, wh
 def _sequential(t: np.ndarray, counters: np.ndarray | None, idx: np.ndarray, name: str, state: InputState,
                 ev: dict[str, np.ndarray], reasons: dict[str, int]) -> tuple[np.ndarray, np.ndarray]:
     """The counter check and the store, in order (Pipeline.feed after decode)."""
+    fast = _all_accepted(t, counters, state, ev["frames_lost"], idx)
+    if fast is not None:
+        return fast
     accepted = np.zeros(t.size, dtype=bool)
     periods = []
     tracker = state.counter
@@ -147,3 +151,45 @@ def _sequential(t: np.ndarray, counters: np.ndarray | None, idx: np.ndarray, nam
         accepted[j] = True
         periods.append(state.period)
     return accepted, np.asarray(periods, dtype=np.float64)
+
+
+def _all_accepted(t: np.ndarray, counters: np.ndarray | None, state: InputState, lost: np.ndarray,
+                  idx: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    """The common case over arrays: no counter 15, no repeated counter, time always moving on
+    (then every frame is accepted and only the period needs a loop). None otherwise."""
+    n = t.size
+    if n == 0 or state.frames or state.counter._last is not None:  # noqa: SLF001
+        return None
+    dt = np.diff(t)
+    if (dt <= 0).any():
+        return None
+    delta = None
+    if counters is not None:
+        if (counters == COUNTER_INVALID).any():
+            return None
+        delta = np.diff(counters) % COUNTER_MODULO
+        if (delta == 0).any():
+            return None
+    # InputState.accept's period, frame by frame (dt > 0 here); after[j]: after frame j
+    after = [np.nan]
+    p = np.nan
+    gap, smooth = _GAP_PERIODS, _PERIOD_SMOOTHING
+    for d in dt.tolist():
+        if p != p:
+            p = d
+        elif d < gap * p:
+            p += smooth * (d - p)
+        after.append(p)
+    period = np.asarray(after)
+    if delta is not None:
+        # CounterTracker.update: delta - 1 lost, plus whole laps of 15 when the time says so
+        before = period[:-1]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            elapsed = dt / before
+        known = before > 0.0
+        laps = known & (elapsed > delta + COUNTER_MODULO / 2)
+        extra = np.where(laps, COUNTER_MODULO * np.rint((elapsed - delta) / COUNTER_MODULO), 0).astype(np.int64)
+        lost[idx[1:]] += delta - 1 + extra
+        state.counter._last = int(counters[-1])  # noqa: SLF001
+    state.last_time, state.period, state.frames = float(t[-1]), float(period[-1]), n
+    return np.ones(n, dtype=bool), period
