@@ -39,23 +39,29 @@ def _client(address: str, workers: int):
 def run_dask(jobs: list[tuple[str, str]], settings: "Settings", engine: str, address: str, workers: int,
              on_done: "Callable[[LogResult], None] | None" = None) -> "list[LogResult]":
     """Every (input, output) job as one Dask task of :func:`process_one`; results in order."""
-    from tiltcan.fleet.jobs import process_one
-
     client, cluster = _client(address, workers)
     try:
-        from distributed import as_completed
-
-        futures = [client.submit(process_one, src, dst, settings, engine, pure=False) for src, dst in jobs]
-        where = {f.key: i for i, f in enumerate(futures)}
-        results: dict[int, LogResult] = {}
-        for fut in as_completed(futures):
-            res = fut.result()
-            results[where[fut.key]] = res
-            if on_done is not None:
-                on_done(res)
-        return [results[i] for i in range(len(jobs))]
+        return run_dask_on(client, jobs, settings, engine, on_done)
     finally:
         client.close()
         if cluster is not None:
             cluster.close()
 
+
+
+def run_dask_on(client, jobs: list[tuple[str, str]], settings: "Settings", engine: str,  # type: ignore[no-untyped-def]
+                on_done: "Callable[[LogResult], None] | None" = None) -> "list[LogResult]":
+    """The jobs on an open ``distributed.Client``, one task of :func:`process_one` per log."""
+    from distributed import as_completed
+
+    from tiltcan.fleet.jobs import process_one
+
+    futures = [client.submit(process_one, src, dst, settings, engine, pure=False) for src, dst in jobs]
+    where = {f.key: i for i, f in enumerate(futures)}
+    results: dict[int, LogResult] = {}
+    for fut in as_completed(futures):
+        res = fut.result()
+        results[where[fut.key]] = res
+        if on_done is not None:
+            on_done(res)
+    return [results[i] for i in range(len(jobs))]
