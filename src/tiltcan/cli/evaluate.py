@@ -24,12 +24,16 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
             "signal's error against the simulator's truth sidecar or a rig's PotAngle."
         ),
     )
-    parser.add_argument("output", type=Path, metavar="OUT", help="log of tiltcan's output frames")
+    parser.add_argument("output", type=Path, nargs="+", metavar="OUT",
+                        help="log(s) of tiltcan's output frames; with several, --truth/--inputs may be a "
+                             "folder matched by file name (see tiltcan.fleet.evaluate)")
     ref = parser.add_mutually_exclusive_group(required=True)
     ref.add_argument("--truth", type=Path, metavar="FILE", help="truth sidecar written by 'tiltcan simulate' (*.truth.npz)")
     ref.add_argument("--inputs", type=Path, metavar="IN", help="input log whose PotAngle is the reference")
     parser.add_argument("--settle", type=float, default=1.0, metavar="S", help="seconds ignored at the start (default 1)")
     parser.add_argument("--json", action="store_true", help="print the scores as JSON on stdout")
+    parser.add_argument("--report", type=Path, metavar="DIR",
+                        help="with several OUT: folder for the CSV (and Parquet) tables (default: OUT's folder/evaluation)")
     parser.set_defaults(func=_do_evaluate)
 
 
@@ -45,6 +49,12 @@ def scores_table(scores: "list[Score]", title: str) -> "Table":
 
 
 def _do_evaluate(args: argparse.Namespace) -> int:
+    if len(args.output) > 1 or args.report is not None:
+        from tiltcan.fleet.evaluate import run
+
+        report = args.report or args.output[0].parent / "evaluation"
+        return run(args.output, args.truth, args.inputs, args.settle, report, args.json)
+    args.output = args.output[0]
     from rich.console import Console
 
     from tiltcan.evaluation import decode_outputs, load_truth, pot_reference, score

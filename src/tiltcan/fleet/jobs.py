@@ -119,12 +119,23 @@ def _completed(jobs: list[tuple[str, str]], settings: "Settings", engine: str,
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
+    _preload(engine)  # forked workers inherit the imported engine instead of importing it each
+
     methods = multiprocessing.get_all_start_methods()
     ctx = multiprocessing.get_context("fork" if "fork" in methods else None)
     with ProcessPoolExecutor(max_workers=min(workers, len(jobs)), mp_context=ctx) as pool:
         futures = {pool.submit(process_one, src, dst, settings, engine): i for i, (src, dst) in enumerate(jobs)}
         for fut in as_completed(futures):
             yield futures[fut], fut.result()
+
+
+def _preload(engine: str) -> None:
+    if engine == "stream":
+        import tiltcan.logs  # noqa: F401
+    else:
+        import tiltcan.estimation.batch  # noqa: F401
+        import tiltcan.offline.engine  # noqa: F401
+        import tiltcan.offline.writers  # noqa: F401
 
 
 def failed(results: Iterable[LogResult]) -> list[LogResult]:
