@@ -100,6 +100,12 @@ def main(argv: list[str] | None = None) -> None:
         tmp = Path(tmp_s)
         log, blf, frames = _log(tmp)
         print(f"input: {frames} frames, {SECONDS:g} s, three sensors at 1 kHz")
+        floor = []
+        for _ in range(runs):
+            t0 = time.perf_counter()
+            subprocess.run([sys.executable, "-c", "import numpy, cantools"], check=True)
+            floor.append(time.perf_counter() - t0)
+        print(f"0. start-up floor (python -c 'import numpy, cantools'): {statistics.median(floor):.3f} s")
         for path in (log, blf):
             t = _timed([str(path), "-o", str(tmp / ("out" + path.suffix))], runs)
             print(f"1. process {path.suffix:4s} batch, one core, end to end: {t:.3f} s = {SECONDS / t:6.0f}x real time "
