@@ -78,12 +78,13 @@ def _do_process(args: argparse.Namespace) -> int:
     inputs = [str(p) for p in args.input]
     if args.jobs is not None and args.jobs < 1:
         raise ConfigError(f"--jobs {args.jobs}: must be at least 1")
-    if len(inputs) == 1 and args.dask is None and not args.json:
-        return _single(inputs[0], args, settings)
-    from tiltcan.fleet.jobs import output_paths
     from tiltcan.fleet.remote import is_url
 
     many = len(inputs) > 1 or (not is_url(args.output) and Path(args.output).is_dir())
+    if not many and args.dask is None and not args.json:
+        return _single(inputs[0], args, settings)
+    from tiltcan.fleet.jobs import output_paths
+
     if many and not is_url(args.output):
         out = Path(args.output)
         if out.exists() and not out.is_dir():

@@ -29,6 +29,11 @@ if TYPE_CHECKING:
 
 _F = {name: i for i, name in enumerate(FIELDS)}
 _COUNTER_MODULO = 15
+MAX_OUTPUT_FRAMES = 50_000_000  # about 46 h of outputs at the default cycle times
+
+
+class _TooLong(LogFormatError):
+    """The log's timestamps span more output frames than one run should make."""
 
 
 @dataclass
@@ -52,6 +57,11 @@ def ticks(pipe: Pipeline, fa: FrameArrays, start: int | None) -> tuple[np.ndarra
     horizon = max(t0, float(running[-1])) if running.size else t0
     slots = pipe.schedule.slots
     prio = pipe.schedule.priority
+    rows = sum((horizon - t0) / s.period for s in slots)
+    if rows > MAX_OUTPUT_FRAMES:
+        late = start + 1 + int(np.argmax(running >= horizon))
+        raise _TooLong(f"frame {late} is stamped {horizon - t0:.0f} s after the first input "
+                             f"frame ({rows:.3g} output frames): timestamps from another clock? split the log")
     rank = {name: r for r, name in enumerate(sorted(s.name for s in slots))}
     due, slot_of = [], []
     for i, slot in enumerate(slots):
@@ -247,7 +257,10 @@ def process_log_batch(source: Path | str, target: Path | str, settings: "Setting
         writer.write(Outputs(np.zeros(0), np.zeros(0, dtype=np.int64), np.zeros((0, 8), np.uint8)), None)
         raise LogFormatError(f"input log {source}: no CAN frames in it (empty, or not a {Path(source).suffix} log)")
     pipe = Pipeline(settings)
-    out, inputs = run_arrays(fa, settings, pipe)
+    try:
+        out, inputs = run_arrays(fa, settings, pipe)
+    except _TooLong as exc:
+        raise LogFormatError(f"input log {source}: {exc}") from exc
     writer.write(out, fa.first_channel)
     report = ProcessReport(frames_in=len(fa), frames_out=int(out.t.size))
     finite = fa.t
