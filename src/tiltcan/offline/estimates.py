@@ -72,6 +72,7 @@ def sample_estimates(settings: "EstimationSettings", streams: "dict[str, InputSt
 def _twins(settings: "EstimationSettings", ev: _Events,
            fed_before: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
     from tiltcan.estimation.batch import BatchInputs, run_batch
+    from tiltcan.estimation.batch.result import take
 
     res = run_batch(settings, BatchInputs.from_events(ev.kind, ev.t, ev.a, ev.b))
     e = fed_before - 1
@@ -80,10 +81,12 @@ def _twins(settings: "EstimationSettings", ev: _Events,
     initial = EstimatorBank(settings).estimates()
     n = fed_before.size
     est = np.empty((n, len(FIELDS)))
+    sources = res.sources  # per value: (values per source sample, source index per event)
     for i, name in enumerate(FIELDS):
-        if name in res.values:
-            v = res.values[name]
-            est[:, i] = np.where(seen, v[ee] if v.size else np.nan, getattr(initial, name))
+        if name in sources:
+            values, src = sources[name]
+            picked = take(values, src[ee]) if src.size else np.full(n, np.nan)
+            est[:, i] = np.where(seen, picked, getattr(initial, name))
         else:
             est[:, i] = float(getattr(initial, name))
     k, l, m, nn = res.alg3_params
