@@ -99,7 +99,7 @@ def parse_candump(raw: bytes) -> FrameArrays | None:
     ts_bytes = _gather(buf, starts + 1, ts_width, int(ts_width.max()))
     if not (_TS_OK[ts_bytes] | (ts_bytes == 0)).all() or not ((ts_bytes == 46).sum(axis=1) <= 1).all():
         return None
-    t = ts_bytes.view(f"S{ts_bytes.shape[1]}").ravel().astype(np.float64)
+    t = _timestamps(ts_bytes, ts_width)
     id_nib = _HEX[_gather(buf, s2 + 1, np.full(n, 3), 3)]
     hex_width = s3 - hash_ - 1
     if (id_nib < 0).any() or (hex_width % 2).any() or (hex_width > 16).any():
@@ -115,6 +115,27 @@ def parse_candump(raw: bytes) -> FrameArrays | None:
     zeros = np.zeros(n, dtype=bool)
     return FrameArrays(t, fid, zeros, zeros.copy(), zeros.copy(), (hex_width // 2).astype(np.int64), data,
                        int(channel) if channel.isdigit() else channel)
+
+
+def _timestamps(ts: np.ndarray, width: np.ndarray) -> np.ndarray:
+    """Decimal timestamps, each the double nearest its text (as Python's float()).
+
+    With the same number k of decimals on every line (candump writes 6), the digits form
+    an integer N < 2**53 and N / 10**k is one correctly rounded division: the nearest
+    double to the decimal, as float() gives. Other shapes use numpy's string parser."""
+    dots = np.argmax(ts == 46, axis=1)
+    has_dot = ts[np.arange(ts.shape[0]), dots] == 46
+    decimals = width - dots - 1
+    k = int(decimals[0]) if decimals.size else 0
+    if has_dot.all() and (decimals == k).all() and 0 < k <= 9 and (dots >= 1).all() and width.max() <= 16:
+        digits = ts.astype(np.int64) - 48
+        n = np.zeros(ts.shape[0], dtype=np.int64)
+        for col in range(ts.shape[1]):
+            d = digits[:, col]
+            use = (col < width) & (col != dots)
+            n = np.where(use, n * 10 + d, n)
+        return n / float(10**k)
+    return ts.view(f"S{ts.shape[1]}").ravel().astype(np.float64)
 
 
 # BLF object layout (python-can's writer: header v1 + CAN_MESSAGE, 48 bytes, no padding)
