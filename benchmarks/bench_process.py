@@ -17,6 +17,7 @@ from __future__ import annotations
 import argparse
 import os
 import platform
+import resource
 import shutil
 import statistics
 import subprocess
@@ -30,6 +31,7 @@ sys.path.insert(0, str(ROOT / "src"))
 
 SECONDS = 30.0
 POT_ID = 0x103
+CPU: list[float] = []  # CPU seconds of the last _timed call's child (median)
 
 
 def _log(tmp: Path) -> tuple[Path, Path, int]:
@@ -55,12 +57,20 @@ def _cmd(args: list[str], one_core: bool) -> list[str]:
     return base
 
 
+def _children_cpu() -> float:
+    r = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return r.ru_utime + r.ru_stime
+
+
 def _timed(args: list[str], runs: int, one_core: bool = True) -> float:
-    times = []
+    """Median wall time; the median CPU time (user + sys of the child) goes to CPU[-1]."""
+    times, cpu = [], []
     for _ in range(runs):
-        t0 = time.perf_counter()
+        c0, t0 = _children_cpu(), time.perf_counter()
         subprocess.run(_cmd(args, one_core), check=True, cwd=ROOT)
         times.append(time.perf_counter() - t0)
+        cpu.append(_children_cpu() - c0)
+    CPU.append(statistics.median(cpu))
     return statistics.median(times)
 
 
@@ -100,18 +110,23 @@ def main(argv: list[str] | None = None) -> None:
         tmp = Path(tmp_s)
         log, blf, frames = _log(tmp)
         print(f"input: {frames} frames, {SECONDS:g} s, three sensors at 1 kHz")
-        floor = []
+        floor, floor_cpu = [], []
         for _ in range(runs):
-            t0 = time.perf_counter()
+            c0, t0 = _children_cpu(), time.perf_counter()
             subprocess.run([sys.executable, "-c", "import numpy, cantools"], check=True)
             floor.append(time.perf_counter() - t0)
-        print(f"0. start-up floor (python -c 'import numpy, cantools'): {statistics.median(floor):.3f} s")
+            floor_cpu.append(_children_cpu() - c0)
+        print(f"0. start-up floor (python -c 'import numpy, cantools'): {statistics.median(floor):.3f} s, "
+              f"CPU {statistics.median(floor_cpu):.3f} s")
         for path in (log, blf):
             t = _timed([str(path), "-o", str(tmp / ("out" + path.suffix))], runs)
-            print(f"1. process {path.suffix:4s} batch, one core, end to end: {t:.3f} s = {SECONDS / t:6.0f}x real time "
-                  f"(bound 100x, target 1000x); {frames / t / 1e3:.0f} k frames/s per core")
+            c = CPU[-1]
+            print(f"1. process {path.suffix:4s} batch, one core, end to end: {t:.3f} s = {SECONDS / t:4.0f}x real time "
+                  f"(bound 100x, target 1000x); CPU {c:.3f} s = {SECONDS / c:4.0f}x; "
+                  f"{frames / t / 1e3:.0f} k frames/s per core")
         t = _timed([str(log), "-o", str(tmp / "stream.log"), "--engine", "stream"], 1)
-        print(f"   process .log  stream, one core, end to end: {t:.3f} s = {SECONDS / t:6.0f}x real time (1 run)")
+        print(f"   process .log  stream, one core, end to end: {t:.3f} s = {SECONDS / t:4.0f}x real time; "
+              f"CPU {CPU[-1]:.3f} s (1 run)")
         for path in (log, blf):
             w = _warm(path, runs)
             print(f"2. warm (no start-up) {path.suffix:4s}: {w:.3f} s per log = {SECONDS / w:6.0f}x real time, "
