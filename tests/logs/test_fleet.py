@@ -96,3 +96,14 @@ def test_dask_local_cluster_gives_the_same_outputs(logs, tmp_path):
     assert main(["process", *names, "-o", str(local), "-q", "-j", "1"]) == 1
     for p in logs[:-1]:
         assert (out / p.name).read_bytes() == (local / p.name).read_bytes()
+
+
+def test_fsspec_urls_in_and_out(logs, tmp_path):
+    pytest.importorskip("fsspec")
+    src = logs[0]
+    out = tmp_path / "url"
+    out.mkdir()
+    assert main(["process", f"file://{src}", f"file://{logs[2]}", "-o", f"file://{out}/", "-q", "-j", "1"]) == 0
+    assert main(["process", str(src), "-o", str(tmp_path / "plain.log"), "-q"]) == 0
+    assert (out / src.name).read_bytes() == (tmp_path / "plain.log").read_bytes()
+    assert (out / logs[2].name).exists()
