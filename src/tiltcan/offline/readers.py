@@ -47,20 +47,19 @@ def read_arrays(path: Path | str) -> FrameArrays:
 
 
 def _gather(buf: np.ndarray, start: np.ndarray, width: np.ndarray, cols: int) -> np.ndarray:
-    """Bytes ``buf[start : start + width]`` per row, zero-padded to ``cols`` columns."""
-    j = np.arange(cols)
-    idx = start[:, None] + j
-    inside = j < width[:, None]
-    out = buf[np.minimum(idx, buf.size - 1)]
-    out[~inside] = 0
+    """Bytes ``buf[start : start + width]`` per row, zero-padded to ``cols`` columns
+    (``buf`` carries at least ``cols`` bytes of padding at its end)."""
+    j = np.arange(cols, dtype=np.int64)
+    out = buf[start[:, None] + j]
+    out *= j < width[:, None]
     return out
 
 
 def parse_candump(raw: bytes) -> FrameArrays | None:
     """candump ``-L`` lines ``(T) CHANNEL ID#DATA [R|T]`` into arrays; None if any line is
     of another shape (then python-can reads the file)."""
-    buf = np.frombuffer(raw, dtype=np.uint8)
-    n_total = buf.size
+    n_total = len(raw)
+    buf = np.frombuffer(raw + bytes(64), dtype=np.uint8)  # padded: gathers never run off the end
     if n_total == 0:
         return None
     nl = np.flatnonzero(buf == 10)
