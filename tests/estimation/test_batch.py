@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import warnings
 from functools import lru_cache
 
 import numpy as np
@@ -98,7 +99,10 @@ def test_batch_matches_stream_on_simulated_scenarios(scenario, seconds, seed, vi
     with_params(BASE, prefilter_hz=0.0, window=5),
     with_params(BASE, prefilter_order=4, window=40, damping=0.03, inertia=0.007, lever=0.002),
     with_params(BASE, k=0.03, l=0.008, m=-0.004, n=0.01),
-], ids=[*MEASUREMENTS, "filterpy", "update-every", "fir", "no-prefilter", "order4", "alg3"])
+    with_params(BASE, inertia=0.0, damping=0.0),  # probes a Newton step may make, out of bounds:
+    with_params(BASE, inertia=-0.01),  # the model's step is skipped (d <= 0), as in the stream
+], ids=[*MEASUREMENTS, "filterpy", "update-every", "fir", "no-prefilter", "order4", "alg3", "zero-inertia",
+        "negative-inertia"])
 def test_batch_matches_stream_for_settings(settings):
     inputs = sim_inputs("sigmoid-ride", 4.0, 7)
     ref, _, _ = stream(settings, inputs)
@@ -285,3 +289,69 @@ def test_cached_kalman_runs_are_reused_only_when_they_apply():
         changed = with_params(base, k=0.05, n=0.02)
         ref, _, _ = stream(changed, inputs)
         assert_same(ref, bank.run(changed))
+
+
+@pytest.mark.parametrize("window", [3, 16, 41])
+def test_the_quadratic_replays_the_streams_running_sums_exactly(window):
+    """Without a prefilter the differentiator sees the raw samples, and the batch form
+    performs the stream's additions in the stream's order: equal to the last bit, across
+    restarts after gaps too."""
+    from tiltcan.estimation.channels import PendulumChannel
+
+    base = sim_inputs("sigmoid-ride", 4.0, 20)
+    keep = ~((base.pendulum_t > 1.0) & (base.pendulum_t < 1.2)) & ~((base.pendulum_t > 2.5) & (base.pendulum_t < 2.56))
+    t, phi = base.pendulum_t[keep], base.pendulum_deg[keep]
+    settings = with_params(BASE, prefilter_hz=0.0, window=window)
+    ch = PendulumChannel(settings.differentiator, settings.gap_s)
+    ref = []
+    for ti, yi in zip(t.tolist(), phi.tolist()):
+        ch.push(ti, yi)
+        ref.append((ch.phi_d, ch.phi_dd))
+    ref_d, ref_dd = np.array(ref).T
+    assert ch.restarts == 2
+    front = BatchBank(BatchInputs.from_arrays((t, phi), (base.gyro_t, base.gyro_dps))).front(settings)
+    assert np.array_equal(front.phi_d, ref_d, equal_nan=True)
+    assert np.array_equal(front.phi_dd, ref_dd, equal_nan=True)
+
+
+@pytest.mark.skipif(not hasattr(BASE, "mount_offset"), reason="estimation.mount_offset arrives with calibrate")
+def test_the_mounting_zero_is_subtracted_as_the_stream_does():
+    inputs = sim_inputs("sigmoid-idle", 3.0, 21)
+    for fir in (False, True):
+        settings = dataclasses.replace(BASE, mount_offset=2.5,
+                                       output_filter=dataclasses.replace(BASE.output_filter, enabled=fir))
+        ref, _, _ = stream(settings, inputs)
+        assert_same(ref, run_batch(settings, inputs))
+
+
+@pytest.mark.parametrize("measurement", ["model", "alg2", "alg1"])
+def test_a_prefilter_change_reruns_what_depends_on_it(measurement):
+    """The plan and the recursion are reused across differentiator changes only where they
+    do not depend on them (the model's measurements do not; Algorithms 1-2's do)."""
+    inputs = sim_inputs("sigmoid-idle", 3.0, 22)
+    bank = BatchBank(inputs)
+    base = kalman(measurement=measurement)
+    bank.run(base)
+    for changed in (with_params(base, prefilter_hz=9.0), with_params(base, window=8)):
+        ref, _, _ = stream(changed, inputs)
+        assert_same(ref, bank.run(changed))
+
+
+def test_a_diverging_model_diverges_in_both_forms():
+    """A tiny negative inertia makes the model unstable: both forms agree while the values
+    are physical, and both leave that range (to 1e289, then overflow) at the same events.
+    Past overflow the nan pattern may differ (inf * 0 in the batch's block maps)."""
+    inputs = sim_inputs("sigmoid-ride", 4.0, 7)
+    settings = with_params(BASE, inertia=-1.0e-5)
+    ref, _, _ = stream(settings, inputs)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # quietly, as the stream's floats
+        got = run_batch(settings, inputs)
+    for name in ("model", "kalman"):
+        a, b = ref[name], got[name]
+        with np.errstate(invalid="ignore"):
+            wild_a = ~(np.abs(a) < 1e3)
+            wild_b = ~(np.abs(b) < 1e3)
+        assert wild_a[-1] and np.array_equal(wild_a, wild_b), name
+        ok = ~wild_a
+        assert np.max(np.abs(a[ok] - b[ok])) <= TOL, name
