@@ -141,6 +141,9 @@ def test_error_remote_and_nan_frames_take_the_python_can_reader(tmp_path):
     {"inputs.pendulum.deadline_s": 0.004},
     {"estimation.output_filter.enabled": True},
     {"outputs.estimate_cycle_ms": 7},
+    {"estimation.kalman.engine": "filterpy"},
+    {"estimation.kalman.measurement": "alg3", "estimation.alg3.n": 0.02},
+    {"estimation.kalman.measurement": "accel", "estimation.kalman.update_hz": 0},
 ])
 def test_settings_variants(faults_frames, overrides, tmp_path):
     src = _write(faults_frames[:25_000], tmp_path / "in.log")
@@ -173,3 +176,18 @@ def test_empty_log_fails_the_same(tmp_path):
             run(src, tmp_path / "o.log", load_settings())
         errors.append(str(exc.value))
     assert errors[0] == errors[1] and "no CAN frames" in errors[0]
+
+
+def test_the_twins_are_what_runs_and_replay_agrees(faults_frames):
+    """auto takes issue 9's batch twins on an ordinary log; the streaming replay gives the same bytes."""
+    import numpy as np
+
+    from tiltcan.offline.engine import run_arrays
+    from tiltcan.offline.frames import FrameArrays
+
+    fa = FrameArrays.from_messages(faults_frames)
+    settings = load_settings()
+    auto, used = run_arrays(fa, settings)
+    replay, _ = run_arrays(fa, settings, estimators="replay")
+    assert used.estimators == "twins"
+    assert np.array_equal(auto.data, replay.data) and np.array_equal(auto.t, replay.t)
