@@ -29,10 +29,25 @@ def test_mixed_decimals_still_exact():
     assert fa.first_channel == "can1" and fa.fid.tolist() == [0x7FF] * 4 and fa.nbytes.tolist() == [2] * 4
 
 
-@pytest.mark.parametrize("line", ["(1.0) vcan0 101#R", "(1.0) vcan0 20000080#00", "(1.0) vcan0 101##1AABB",
-                                  "(1.0)  vcan0 101#00", "(1e3) vcan0 101#00", "garbage"])
-def test_non_canonical_lines_are_left_to_python_can(line):
-    assert parse_candump(f"(0.5) vcan0 100#00\n{line}\n".encode()) is None
+@pytest.mark.parametrize("line", ["(1.0) vcan0 101#R", "(1.0) vcan0 20000080#0000000000000000",
+                                  "(1.0) vcan0 101##1AABB", "(1.0)  vcan0 101#00", "(1e3) vcan0 101#00",
+                                  "(1.0) vcan0 1ABCDEF0#00", "(1.0) vcan0 101#0011\r", "   ", "garbage"])
+def test_odd_lines_read_as_python_can_reads_them(line):
+    import io
+
+    from can.io.canutils import CanutilsLogReader
+
+    text = f"(0.5) vcan0 100#00\n(0.6) vcan0 101#0102 R\n{line}\n(2.0) vcan0 102#03\n"
+    try:
+        ref = FrameArrays.from_messages(list(CanutilsLogReader(io.StringIO(text))))
+    except Exception:  # python-can refuses the file: the numpy reader must hand it over whole
+        assert parse_candump(text.encode()) is None
+        return
+    got = parse_candump(text.encode())
+    assert got is not None
+    for name in ("t", "fid", "ext", "err", "rtr", "nbytes", "data"):
+        assert np.array_equal(getattr(got, name), getattr(ref, name)), name
+    assert got.first_channel == ref.first_channel
 
 
 @pytest.mark.parametrize("suffix", [".log", ".blf"])

@@ -56,8 +56,12 @@ def _gather(buf: np.ndarray, start: np.ndarray, width: np.ndarray, cols: int) ->
 
 
 def parse_candump(raw: bytes) -> FrameArrays | None:
-    """candump ``-L`` lines ``(T) CHANNEL ID#DATA [R|T]`` into arrays; None if any line is
-    of another shape (then python-can reads the file)."""
+    """candump ``-L`` lines ``(T) CHANNEL ID#DATA [R|T]`` into arrays.
+
+    Lines of any other shape (error, remote, FD or extended frames, odd spacing, CRLF) are
+    parsed one by one by python-can's own reader and merged in file order. None when
+    python-can refuses one of them, or most lines are odd: then python-can reads the whole
+    file (and reports the same error as the streaming path)."""
     n_total = len(raw)
     buf = np.frombuffer(raw + bytes(64), dtype=np.uint8)  # padded: gathers never run off the end
     if n_total == 0:
@@ -68,52 +72,93 @@ def parse_candump(raw: bytes) -> FrameArrays | None:
     keep = ends > starts
     starts, ends = starts[keep], ends[keep]
     n = starts.size
-    if n == 0 or not (buf[starts] == 40).all():  # every line starts with "("
-        return None
     spaces = np.flatnonzero(buf == 32)
     closes = np.flatnonzero(buf == 41)
     hashes = np.flatnonzero(buf == 35)
+    if n == 0 or not (spaces.size and closes.size and hashes.size):
+        return None
+    ok = buf[starts] == 40  # "("
     first_space = np.searchsorted(spaces, starts)
     n_spaces = np.searchsorted(spaces, ends) - first_space
-    if not ((n_spaces == 2) | (n_spaces == 3)).all():
-        return None
+    ok &= (n_spaces == 2) | (n_spaces == 3)
     ci = np.searchsorted(closes, starts)
     hi = np.searchsorted(hashes, starts)
-    if not ((np.searchsorted(closes, ends) - ci == 1).all() and (np.searchsorted(hashes, ends) - hi == 1).all()):
-        return None
-    close, hash_ = closes[ci], hashes[hi]
-    s1 = spaces[first_space]
+    ok &= (np.searchsorted(closes, ends) - ci == 1) & (np.searchsorted(hashes, ends) - hi == 1)
+    close, hash_ = closes[np.minimum(ci, closes.size - 1)], hashes[np.minimum(hi, hashes.size - 1)]
+    s1 = spaces[np.minimum(first_space, spaces.size - 1)]
     s2 = spaces[np.minimum(first_space + 1, spaces.size - 1)]
     three = n_spaces == 3
     s3 = np.where(three, spaces[np.minimum(first_space + 2, spaces.size - 1)], ends)
-    if not ((s1 == close + 1) & (s2 > s1 + 1) & (hash_ == s2 + 4) & (s3 > hash_)).all():
-        return None  # ID of 3 digits; extended/error IDs go to python-can
-    if three.any():
-        flag = buf[np.minimum(s3 + 1, n_total - 1)]
-        if not ((ends[three] == s3[three] + 2).all() and np.isin(flag[three], list(b"RTrt")).all()):
-            return None
-    ts_width = close - starts - 1
-    if (ts_width <= 0).any() or ts_width.max() > 40:
-        return None
+    ok &= (s1 == close + 1) & (s2 > s1 + 1) & (hash_ == s2 + 4) & (s3 > hash_)  # 3-digit IDs only
+    flag = buf[np.minimum(s3 + 1, n_total - 1)]
+    ok &= ~three | ((ends == s3 + 2) & np.isin(flag, list(b"RTrt")))
+    ts_width = np.where(ok, close - starts - 1, 1)
+    ok &= (ts_width > 0) & (ts_width <= 16)
+    ts_width = np.where(ok, ts_width, 1)
     ts_bytes = _gather(buf, starts + 1, ts_width, int(ts_width.max()))
-    if not (_TS_OK[ts_bytes] | (ts_bytes == 0)).all() or not ((ts_bytes == 46).sum(axis=1) <= 1).all():
-        return None
-    t = _timestamps(ts_bytes, ts_width)
+    ok &= (_TS_OK[ts_bytes] | (ts_bytes == 0)).all(axis=1) & ((ts_bytes == 46).sum(axis=1) <= 1)
     id_nib = _HEX[_gather(buf, s2 + 1, np.full(n, 3), 3)]
-    hex_width = s3 - hash_ - 1
-    if (id_nib < 0).any() or (hex_width % 2).any() or (hex_width > 16).any():
-        return None
+    hex_width = np.where(ok, s3 - hash_ - 1, 0)
+    ok &= (id_nib >= 0).all(axis=1) & (hex_width % 2 == 0) & (hex_width >= 0) & (hex_width <= 16)
+    hex_width = np.where(ok, hex_width, 0)
     data_nib = _HEX[_gather(buf, hash_ + 1, hex_width, 16)]
     inside = np.arange(16) < hex_width[:, None]
-    if (data_nib[inside] < 0).any():
-        return None
-    data_nib[~inside] = 0
+    ok &= ~(inside & (data_nib < 0)).any(axis=1)
+    bad = np.flatnonzero(~ok)
+    if bad.size > max(100, n // 10):
+        return None  # mostly another shape: python-can reads it all
+    good = np.flatnonzero(ok)
+    data_nib = np.where(inside, data_nib, 0)[good]
     data = (data_nib[:, 0::2] * 16 + data_nib[:, 1::2]).astype(np.uint8)
-    fid = (id_nib[:, 0].astype(np.int64) << 8) | (id_nib[:, 1] << 4) | id_nib[:, 2]
-    channel = raw[s1[0] + 1 : s2[0]].decode("ascii", "replace")
-    zeros = np.zeros(n, dtype=bool)
-    return FrameArrays(t, fid, zeros, zeros.copy(), zeros.copy(), (hex_width // 2).astype(np.int64), data,
-                       int(channel) if channel.isdigit() else channel)
+    id_nib = id_nib[good].astype(np.int64)
+    fid = (id_nib[:, 0] << 8) | (id_nib[:, 1] << 4) | id_nib[:, 2]
+    zeros = np.zeros(good.size, dtype=bool)
+    fast = FrameArrays(_timestamps(ts_bytes[good], ts_width[good]), fid, zeros, zeros.copy(), zeros.copy(),
+                       (hex_width[good] // 2).astype(np.int64), data, None)
+    if good.size:
+        channel = raw[s1[good[0]] + 1 : s2[good[0]]].decode("ascii", "replace")
+        fast.first_channel = int(channel) if channel.isdigit() else channel
+    if not bad.size:
+        return fast
+    slow = _python_can_lines([raw[starts[i]:ends[i]] for i in bad.tolist()])
+    if slow is None:
+        return None
+    return _merge(fast, good, slow, bad)
+
+
+def _python_can_lines(lines: list[bytes]) -> list[tuple[int, FrameArrays]] | None:
+    """Each odd line through python-can's candump reader: (line number, its frames)."""
+    import io
+
+    from can.io.canutils import CanutilsLogReader
+
+    out = []
+    for k, line in enumerate(lines):
+        try:
+            text = line.decode("utf-8")
+            msgs = list(CanutilsLogReader(io.StringIO(text + "\n")))
+        except Exception:  # python-can's parse errors have no common base: the whole file decides
+            return None
+        out.append((k, FrameArrays.from_messages(msgs)))
+    return out
+
+
+def _merge(fast: FrameArrays, good: np.ndarray, slow: list[tuple[int, FrameArrays]], bad: np.ndarray) -> FrameArrays:
+    """The canonical lines' frames and the odd lines' frames, in line order."""
+    line_of = [good] + [np.full(len(fa), bad[k]) for k, fa in slow]
+    parts = [fast] + [fa for _, fa in slow]
+    order = np.argsort(np.concatenate(line_of), kind="stable")
+
+    def cat(name: str) -> np.ndarray:
+        return np.concatenate([getattr(p, name) for p in parts])[order]
+
+    first = None
+    firsts = [(int(good[0]), fast.first_channel)] if good.size else []
+    firsts += [(int(bad[k]), fa.first_channel) for k, fa in slow if len(fa)]
+    if firsts:
+        first = min(firsts, key=lambda x: x[0])[1]
+    return FrameArrays(cat("t"), cat("fid"), cat("ext"), cat("err"), cat("rtr"), cat("nbytes"),
+                       np.concatenate([p.data for p in parts])[order], first)
 
 
 def _timestamps(ts: np.ndarray, width: np.ndarray) -> np.ndarray:
