@@ -50,7 +50,7 @@ def test_odd_lines_read_as_python_can_reads_them(line):
     assert got.first_channel == ref.first_channel
 
 
-@pytest.mark.parametrize("suffix", [".log", ".blf"])
+@pytest.mark.parametrize("suffix", [".log", ".blf", ".csv"])
 def test_same_frames_as_python_can(tmp_path, suffix):
     path = tmp_path / f"x{suffix}"
     with FrameWriter(path) as w:
@@ -60,3 +60,13 @@ def test_same_frames_as_python_can(tmp_path, suffix):
     for name in ("t", "fid", "ext", "err", "rtr", "nbytes", "data"):
         assert np.array_equal(getattr(a, name), getattr(b, name)), name
     assert a.first_channel == b.first_channel
+
+
+def test_csv_timestamps_of_any_length_are_float_of_the_text(tmp_path):
+    from tiltcan.offline.readers import parse_csv
+
+    rng = random.Random(5)
+    stamps = [repr(rng.uniform(0, 3e3)) for _ in range(20_000)] + ["0.5", "12", "1e-05"]
+    rows = "".join(f"{t},0x100,0,0,0,8,AAAAAAAAAAA=\n" for t in stamps)
+    fa = parse_csv(b"timestamp,arbitration_id,extended,remote,error,dlc,data\n" + rows.encode())
+    assert fa is not None and np.array_equal(fa.t, np.array([float(t) for t in stamps]))

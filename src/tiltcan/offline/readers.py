@@ -37,6 +37,8 @@ def read_arrays(path: Path | str) -> FrameArrays:
                 arrays = parse_candump(path.read_bytes())
             elif suffix == ".blf":
                 arrays = _read_blf(path)
+            elif suffix == ".csv":
+                arrays = parse_csv(path.read_bytes())
         except OSError as exc:
             raise LogFormatError(f"input log {path}: cannot open: {exc.strerror or exc}") from exc
     if arrays is None:  # not canonical, or a format without a numpy parser: python-can
@@ -126,17 +128,21 @@ def parse_candump(raw: bytes) -> FrameArrays | None:
     return _merge(fast, good, slow, bad)
 
 
-def _python_can_lines(lines: list[bytes]) -> list[tuple[int, FrameArrays]] | None:
-    """Each odd line through python-can's candump reader: (line number, its frames)."""
+def _python_can_lines(lines: list[bytes], csv: bool = False) -> list[tuple[int, FrameArrays]] | None:
+    """Each odd line through python-can's candump (or CSV) reader: (line number, its frames)."""
     import io
 
     from can.io.canutils import CanutilsLogReader
+    from can.io.csv import CSVReader
 
     out = []
     for k, line in enumerate(lines):
         try:
             text = line.decode("utf-8")
-            msgs = list(CanutilsLogReader(io.StringIO(text + "\n")))
+            if csv:
+                msgs = list(CSVReader(io.StringIO(_CSV_HEADER.decode() + "\n" + text + "\n")))
+            else:
+                msgs = list(CanutilsLogReader(io.StringIO(text + "\n")))
         except Exception:  # python-can's parse errors have no common base: the whole file decides
             return None
         out.append((k, FrameArrays.from_messages(msgs)))
@@ -164,22 +170,87 @@ def _merge(fast: FrameArrays, good: np.ndarray, slow: list[tuple[int, FrameArray
 def _timestamps(ts: np.ndarray, width: np.ndarray) -> np.ndarray:
     """Decimal timestamps, each the double nearest its text (as Python's float()).
 
-    With the same number k of decimals on every line (candump writes 6), the digits form
-    an integer N < 2**53 and N / 10**k is one correctly rounded division: the nearest
-    double to the decimal, as float() gives. Other shapes use numpy's string parser."""
+    The digits of each form an integer N < 2**53 with k decimals, and N / 10**k is one
+    correctly rounded division (10**k is exact for k <= 22): the double nearest the
+    decimal, as float() gives. Longer texts use numpy's string parser."""
+    rows = np.arange(ts.shape[0])
     dots = np.argmax(ts == 46, axis=1)
-    has_dot = ts[np.arange(ts.shape[0]), dots] == 46
-    decimals = width - dots - 1
-    k = int(decimals[0]) if decimals.size else 0
-    if has_dot.all() and (decimals == k).all() and 0 < k <= 9 and (dots >= 1).all() and width.max() <= 16:
-        digits = ts.astype(np.int64) - 48
+    has_dot = ts[rows, dots] == 46
+    dots = np.where(has_dot, dots, width)
+    decimals = np.where(has_dot, width - dots - 1, 0)
+    digits = width - has_dot
+    if (digits <= 15).all() and (width > has_dot).all():
+        d = ts.astype(np.int64) - 48
         n = np.zeros(ts.shape[0], dtype=np.int64)
         for col in range(ts.shape[1]):
-            d = digits[:, col]
             use = (col < width) & (col != dots)
-            n = np.where(use, n * 10 + d, n)
-        return n / float(10**k)
+            n = np.where(use, n * 10 + d[:, col], n)
+        return n / 10.0 ** decimals
     return ts.view(f"S{ts.shape[1]}").ravel().astype(np.float64)
+
+
+_B64 = np.full(256, -1, dtype=np.int16)
+for _i, _c in enumerate(b"ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/"):
+    _B64[_c] = _i
+_B64[ord("=")] = 0
+_CSV_HEADER = b"timestamp,arbitration_id,extended,remote,error,dlc,data"
+
+
+def parse_csv(raw: bytes) -> FrameArrays | None:
+    """python-can's CSV (``T,0xID,ext,remote,error,dlc,base64``) into arrays: rows of
+    8-byte standard data frames vectorised, any other row through python-can's CSV reader,
+    merged in file order; None if python-can refuses a row (it then reads the file)."""
+    head, sep, body = raw.partition(b"\n")
+    if not sep or head.rstrip(b"\r") != _CSV_HEADER or not body:
+        return None
+    n_total = len(body)
+    buf = np.frombuffer(body + bytes(64), dtype=np.uint8)
+    nl = np.flatnonzero(buf == 10)
+    starts = np.concatenate(([0], nl + 1))
+    ends = np.concatenate((nl, [n_total]))
+    keep = ends > starts
+    starts, ends = starts[keep], ends[keep]
+    n = starts.size
+    commas = np.flatnonzero(buf == 44)
+    if n == 0 or commas.size == 0:
+        return None
+    first = np.searchsorted(commas, starts)
+    ok = np.searchsorted(commas, ends) - first == 6
+    c = commas[np.minimum(first[:, None] + np.arange(6), commas.size - 1)]
+    # "0x" + 3 hex digits, flags "0", dlc "8", 12 base64 characters ending in "="
+    ok &= (c[:, 1] - c[:, 0] == 6) & (c[:, 2] - c[:, 1] == 2) & (c[:, 3] - c[:, 2] == 2) & \
+        (c[:, 4] - c[:, 3] == 2) & (c[:, 5] - c[:, 4] == 2) & (ends - c[:, 5] == 13)
+    ok &= (buf[c[:, 0] + 1] == 48) & (buf[c[:, 0] + 2] == 120) & (buf[c[:, 1] + 1] == 48) & \
+        (buf[c[:, 2] + 1] == 48) & (buf[c[:, 3] + 1] == 48) & (buf[c[:, 4] + 1] == 56)
+    id_nib = _HEX[_gather(buf, c[:, 0] + 3, np.full(n, 3), 3)]
+    chars = _gather(buf, c[:, 5] + 1, np.full(n, 12), 12)
+    v = _B64[chars]
+    ok &= (id_nib >= 0).all(axis=1) & (v >= 0).all(axis=1) & (chars[:, 11] == 61) & ~(chars[:, :11] == 61).any(axis=1)
+    ts_width = np.where(ok, c[:, 0] - starts, 1)
+    ok &= (ts_width > 0) & (ts_width <= 32)
+    ts_width = np.where(ok, ts_width, 1)
+    ts = _gather(buf, starts, ts_width, int(ts_width.max()))
+    ok &= (_TS_OK[ts] | (ts == 0)).all(axis=1) & ((ts == 46).sum(axis=1) <= 1)
+    bad = np.flatnonzero(~ok)
+    if bad.size > max(100, n // 10):
+        return None
+    good = np.flatnonzero(ok)
+    v = np.where(v < 0, 0, v)[good].astype(np.uint8)
+    data = np.empty((good.size, 9), dtype=np.uint8)
+    for g in range(3):
+        a, b, cc, d = (v[:, 4 * g + i] for i in range(4))
+        data[:, 3 * g] = (a << 2) | (b >> 4)
+        data[:, 3 * g + 1] = ((b & 15) << 4) | (cc >> 2)
+        data[:, 3 * g + 2] = ((cc & 3) << 6) | d
+    id_nib = id_nib[good].astype(np.int64)
+    fid = (id_nib[:, 0] << 8) | (id_nib[:, 1] << 4) | id_nib[:, 2]
+    zeros = np.zeros(good.size, dtype=bool)
+    fast = FrameArrays(_timestamps(ts[good], ts_width[good]), fid, zeros, zeros.copy(), zeros.copy(),
+                       np.full(good.size, 8, dtype=np.int64), np.ascontiguousarray(data[:, :8]), None)
+    if not bad.size:
+        return fast
+    slow = _python_can_lines([body[starts[i]:ends[i]] for i in bad.tolist()], csv=True)
+    return None if slow is None else _merge(fast, good, slow, bad)
 
 
 # BLF object layout (python-can's writer: header v1 + CAN_MESSAGE, 48 bytes, no padding)
