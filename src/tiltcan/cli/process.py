@@ -104,11 +104,22 @@ def _single(source: str, args: argparse.Namespace, settings) -> int:  # type: ig
 
     if _same_file(source, args.output):
         raise LogFormatError(f"output log {args.output}: is the input log; choose another file")
-    from tiltcan.fleet.jobs import run_engine
     from tiltcan.fleet.remote import local_copy, published
 
-    with local_copy(source) as src, published(args.output) as dst:
-        report = run_engine(src, dst, settings, args.engine)
+    if args.engine == "stream":
+        from tiltcan.cli.progress import bar
+        from tiltcan.logs import process_log
+
+        with local_copy(source) as src, published(args.output) as dst, \
+                bar(f"processing {Path(source).name} (frames)", quiet=args.quiet) as advance:
+            report = process_log(src, dst, settings, progress=advance)
+    else:
+        from tiltcan.cli.progress import bar
+        from tiltcan.offline.engine import STAGES, process_log_batch
+
+        with local_copy(source) as src, published(args.output) as dst, \
+                bar(f"processing {Path(source).name} (stages)", total=STAGES, quiet=args.quiet) as advance:
+            report = process_log_batch(src, dst, settings, progress=advance)
     if not args.quiet:
         from rich.console import Console
 
@@ -120,18 +131,21 @@ def _many(jobs: list[tuple[str, str]], args: argparse.Namespace, settings) -> in
     import json
     import time
 
+    from tiltcan.cli.progress import bar
     from tiltcan.fleet.jobs import default_jobs, failed, run_local
-    from tiltcan.fleet.progress import progress_for
 
     workers = args.jobs or default_jobs()
     t0 = time.perf_counter()
-    with progress_for(len(jobs), quiet=args.quiet) as advance:
+    with bar("processing logs", total=len(jobs), quiet=args.quiet) as advance:
+        def done(result: "LogResult") -> None:
+            advance(1, description=None if result.ok else f"processing logs ({result.input} failed)")
+
         if args.dask:
             from tiltcan.fleet.dask_jobs import run_dask
 
-            results = run_dask(jobs, settings, args.engine, args.dask, workers, advance)
+            results = run_dask(jobs, settings, args.engine, args.dask, workers, done)
         else:
-            results = run_local(jobs, settings, args.engine, workers, advance)
+            results = run_local(jobs, settings, args.engine, workers, done)
     wall = time.perf_counter() - t0
     from tiltcan.fleet.summary import summary_json, summary_table
 

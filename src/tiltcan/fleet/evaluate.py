@@ -1,7 +1,7 @@
 """``tiltcan evaluate OUT [OUT ...]``: one score table per output log plus a fleet summary.
 
 Each output log is paired with its reference by file name (outputs keep their input's
-name): ``--truth DIR`` holds ``NAME.truth.npz`` (what ``tiltcan simulate`` writes beside
+name): ``--truth DIR`` (default: the log's own folder) holds ``NAME.truth.npz`` (what ``tiltcan simulate`` writes beside
 ``NAME``), ``--inputs DIR`` holds the input log ``NAME`` with its PotAngle. A single
 file is used for every log. Tables go to ``--report DIR`` as CSV, and as Parquet too
 when pyarrow is installed (the ``parquet`` extra).
@@ -32,10 +32,11 @@ class LogScores:
 
 def reference_for(output: Path, truth: Path | None, inputs: Path | None) -> tuple[str, Path]:
     """("truth" | "inputs", the reference file) for one output log."""
-    if truth is not None:
-        return "truth", (truth / f"{output.name}.truth.npz") if truth.is_dir() else truth
-    assert inputs is not None  # argparse: one of the two is required
-    return "inputs", (inputs / output.name) if inputs.is_dir() else inputs
+    if inputs is not None:
+        return "inputs", (inputs / output.name) if inputs.is_dir() else inputs
+    if truth is None:  # the simulator's sidecar beside the log
+        return "truth", output.parent / f"{output.name}.truth.npz"
+    return "truth", (truth / f"{output.name}.truth.npz") if truth.is_dir() else truth
 
 
 def score_log(output: Path, truth: Path | None, inputs: Path | None, settle_s: float) -> LogScores:

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Callable
 
 import numpy as np
 
@@ -247,12 +247,19 @@ def _encode(pipe: Pipeline, tick_t: np.ndarray, rows: np.ndarray, ctx: _Context)
     return Outputs(tick_t[rows[:, 0]] if n else np.zeros(0), fid, data)
 
 
-def process_log_batch(source: Path | str, target: Path | str, settings: "Settings") -> ProcessReport:
-    """:func:`tiltcan.logs.process_log`, as arrays; the same output bytes and report."""
+STAGES = 3  # read, run, write: what ``progress`` counts
+
+
+def process_log_batch(source: Path | str, target: Path | str, settings: "Settings",
+                      progress: Callable[[int], None] | None = None) -> ProcessReport:
+    """:func:`tiltcan.logs.process_log`, as arrays; the same output bytes and report.
+    ``progress(1)`` is called after each of the :data:`STAGES` stages."""
     from tiltcan.offline.writers import OutputWriter
 
+    step = progress if progress is not None else (lambda n: None)
     writer = OutputWriter(target)  # checks the output folder before reading, as the stream does
     fa = read_arrays(source)
+    step(1)
     if len(fa) == 0:
         writer.write(Outputs(np.zeros(0), np.zeros(0, dtype=np.int64), np.zeros((0, 8), np.uint8)), None)
         raise LogFormatError(f"input log {source}: no CAN frames in it (empty, or not a {Path(source).suffix} log)")
@@ -261,7 +268,9 @@ def process_log_batch(source: Path | str, target: Path | str, settings: "Setting
         out, inputs = run_arrays(fa, settings, pipe)
     except _TooLong as exc:
         raise LogFormatError(f"input log {source}: {exc}") from exc
+    step(1)
     writer.write(out, fa.first_channel)
+    step(1)
     report = ProcessReport(frames_in=len(fa), frames_out=int(out.t.size))
     finite = fa.t
     report.first_time, report.last_time = float(finite[0]), float(finite[-1])
