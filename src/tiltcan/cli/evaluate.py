@@ -32,8 +32,9 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
             "it is the reference."
         ),
     )
-    parser.add_argument("output", type=Path, metavar="LOG",
-                        help="log of tiltcan's output frames, or an input log to process first")
+    parser.add_argument("output", type=Path, nargs="+", metavar="LOG",
+                        help="log(s) of tiltcan's output frames, or an input log to process first; with "
+                             "several, --truth/--inputs may be a folder matched by file name (tiltcan.fleet.evaluate)")
     ref = parser.add_mutually_exclusive_group()
     ref.add_argument("--truth", type=Path, metavar="FILE", help="truth sidecar written by 'tiltcan simulate' (*.truth.npz)")
     ref.add_argument("--inputs", type=Path, metavar="IN", help="input log whose PotAngle is the reference")
@@ -42,6 +43,8 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--plot", type=Path, metavar="DIR", help="write figures (PNG) into DIR (needs matplotlib)")
     parser.add_argument("--svg", action="store_true", help="with --plot: SVG beside each PNG")
     parser.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+    parser.add_argument("--report", type=Path, metavar="DIR",
+                        help="with several LOG: folder for the CSV (and Parquet) tables (default: LOG's folder/evaluation)")
     add_settings_options(parser)
     parser.set_defaults(func=_do_evaluate)
 
@@ -58,6 +61,12 @@ def scores_table(scores: "list[Score]", title: str) -> "Table":
 
 
 def _do_evaluate(args: argparse.Namespace) -> int:
+    if len(args.output) > 1 or args.report is not None:
+        from tiltcan.fleet.evaluate import run
+
+        report = args.report or args.output[0].parent / "evaluation"
+        return run(args.output, args.truth, args.inputs, args.settle, report, args.json)
+    args.output = args.output[0]
     from rich.console import Console
 
     from tiltcan import evalsource
