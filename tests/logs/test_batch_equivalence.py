@@ -151,6 +151,23 @@ def test_settings_variants(faults_frames, overrides, tmp_path):
     assert stream == batch
 
 
+@pytest.mark.parametrize("overrides", [
+    {"estimation.turn.enabled": True},
+    {"supervision.enabled": True, "supervision.interval_s": 2.0, "supervision.window_s": 2.0,
+     "supervision.apply_after_s": 0.5, "supervision.warmup_s": 0.5},
+])
+def test_what_the_twins_do_not_model_runs_the_stream(overrides, tmp_path):
+    """Turn compensation and live supervision change the estimates in ways the batch twins do
+    not model: the batch engine must hand those logs to the streaming pipeline, same bytes.
+    The turn must change the output (else the override tested nothing)."""
+    src = _write(list(iter_frames(simulate("turn", seconds=8.0, seed=3))), tmp_path / "turn.log")
+    stream, batch = _both(src, tmp_path, **overrides)
+    assert stream == batch
+    (tmp_path / "plain").mkdir()
+    plain, _ = _both(src, tmp_path / "plain")
+    assert plain != stream
+
+
 def test_a_frame_perturbed_changes_the_output(faults_frames, tmp_path):
     """The comparison can fail: one pendulum value changed gives a different batch output."""
     frames = faults_frames[:20_000]

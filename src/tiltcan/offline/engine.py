@@ -187,6 +187,7 @@ def _signals(name: str, j: np.ndarray, diag_asin: np.ndarray | None, ctx: _Conte
             "DiagLoopOverrun": zero,
             "DiagPotTimeout": (ctx.seen["pot"][j] & miss["pot"][j]).astype(np.float64),
             "DiagGyroBias": est[j, _F["gyro_bias"]],
+            "DiagTurnCompensation": zero,  # OFF: the batch path runs only with turn compensation off
             "DiagInvalidFrames": np.minimum(c["invalid_frames"][j], 0xFFFF).astype(np.float64),
             "DiagBusErrors": np.minimum(c["bus_errors"][j], 0xFF).astype(np.float64),
             "DiagTxDropped": zero,
