@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
+from tiltcan.estimation.adaptive import AdaptiveTilt
 from tiltcan.estimation.algorithms import accel_tilt, alg1, alg2, alg3
 from tiltcan.estimation.channels import GyroChannel, PendulumChannel
 from tiltcan.estimation.kalman import TiltKalman
@@ -32,6 +33,7 @@ _MEASUREMENT_REQUIRES: dict[str, frozenset[str]] = {
     "alg2": frozenset({"pendulum", "gyro"}),
     "alg3": frozenset({"pendulum", "gyro"}),
     "model": frozenset({"pendulum", "gyro"}),
+    "adaptive": frozenset({"pendulum", "gyro"}),
 }
 
 
@@ -49,7 +51,7 @@ def requires(name: str, settings: EstimationSettings | None = None) -> frozenset
 REQUIRES: dict[str, frozenset[str]] = {name: requires(name) for name in (*ESTIMATORS, "model")}
 
 # angle outputs, in the order the output filter holds them
-_ANGLES = ("accel", "pendulum", "alg1", "alg2", "alg3", "kalman", "model")
+_ANGLES = ("accel", "pendulum", "alg1", "alg2", "alg3", "kalman", "model", "adaptive")
 
 
 class Estimates(NamedTuple):
@@ -74,6 +76,7 @@ class Estimates(NamedTuple):
     n: float = _NAN
     supervision_cost: float = _NAN  # deg/s; nan until live supervision exists
     supervision_updates: int = 0
+    adaptive: float = _NAN  # issue 10's motion-adaptive estimator (docs/estimators.md)
 
     def value(self, name: str) -> float:
         """The angle estimate called ``name`` (one of ESTIMATORS, or "model")."""
@@ -94,6 +97,7 @@ class EstimatorBank:
         self._model = _NAN
         self._build_channels(settings)
         self._kalman = TiltKalman(settings.kalman)
+        self._adaptive = AdaptiveTilt(settings.adaptive)
         self._pmodel = PendulumModel(settings.pendulum)
         self._filter: OutputFilter | None = None
         self._apply(settings)
@@ -121,6 +125,7 @@ class EstimatorBank:
         self._z_index = _PENDULUM_MEASUREMENTS.index(m) if m in _PENDULUM_MEASUREMENTS else -1
         self._z_accel = m == "accel"
         self._kalman.configure(s.kalman)
+        self._adaptive.configure(s.adaptive)
         self._pmodel.configure(s.pendulum)
         of = s.output_filter
         if not of.enabled:
@@ -148,7 +153,7 @@ class EstimatorBank:
 
     def _held(self) -> list[float]:
         a = self._alg
-        return [self._accel, self._pch.phi, a[0], a[1], a[2], self._kalman.angle, self._model]
+        return [self._accel, self._pch.phi, a[0], a[1], a[2], self._kalman.angle, self._model, self._adaptive.angle]
 
     def on_pendulum(self, t: float, phi_deg: float) -> None:
         pch = self._pch
@@ -180,6 +185,7 @@ class EstimatorBank:
             alg[1] = alg[2] = self._model = _NAN
         if c1:
             self._asin_saturated = True
+        self._adaptive.on_measurement(t, self._model)
         i = self._z_index
         if i >= 0:
             self._kalman.on_measurement(t, (phi_deg, alg[0], alg[1], alg[2], self._model)[i])
@@ -193,6 +199,7 @@ class EstimatorBank:
         gch.push(t, rate_dps)
         kalman = self._kalman
         kalman.on_gyro(t, rate_dps, gch.gap)
+        self._adaptive.on_gyro(t, rate_dps, gch.gap)
         self._pmodel.step(t, rate_dps - kalman.bias_or_zero, gch.gap)
 
     def on_accel(self, t: float, ax: float, ay: float) -> None:
@@ -226,6 +233,7 @@ class EstimatorBank:
             alg3=angles[4],
             kalman=angles[5],
             model=angles[6],
+            adaptive=angles[7],
             rate=g - kalman.bias_or_zero,
             gyro_bias=bias,
             k=self._k,

@@ -4,7 +4,7 @@ from dataclasses import dataclass, field
 
 from tiltcan.schema import setting
 
-ESTIMATORS = ("accel", "pendulum", "alg1", "alg2", "alg3", "kalman")
+ESTIMATORS = ("accel", "pendulum", "alg1", "alg2", "alg3", "kalman", "adaptive")
 MEASUREMENTS = ("accel", "pendulum", "alg1", "alg2", "alg3", "model")
 KALMAN_ENGINES = ("floats", "filterpy")
 
@@ -66,6 +66,20 @@ class KalmanSettings:
 
 
 @dataclass(frozen=True)
+class AdaptiveSettings:
+    """The ``adaptive`` estimator (issue 10): model measurement, innovation-adaptive R."""
+
+    gyro_noise: float = setting(0.05, unit="deg/s/sqrt(Hz)", min=0.0, exclusive_min=True, max=100.0, doc="gyro white-noise density")
+    bias_walk: float = setting(0.002, unit="deg/s/sqrt(s)", min=0.0, max=10.0, doc="gyro bias random walk")
+    r_min: float = setting(0.1, unit="deg", min=0.0, exclusive_min=True, max=90.0, doc="smallest measurement noise (1 sigma)")
+    r_max: float = setting(5.0, unit="deg", min=0.0, exclusive_min=True, max=90.0, doc="largest measurement noise (1 sigma)")
+    gain: float = setting(25.0, unit="", min=0.0, max=1e6, doc="R = gain * innovation power, clipped to [r_min^2, r_max^2]")
+    innovation_tau: float = setting(1.0, unit="s", min=0.001, max=600.0, doc="time constant of the innovation power")
+    update_hz: float = setting(50.0, unit="Hz", min=0.1, max=10000.0, doc="at most this many measurement updates per second")
+    initial_bias: float = setting(2.0, unit="deg/s", min=0.0, exclusive_min=True, max=100.0, doc="1-sigma gyro bias at start")
+
+
+@dataclass(frozen=True)
 class OutputFilterSettings:
     enabled: bool = setting(False, doc="apply the paper's FIR low-pass to every angle output")
     taps: int = setting(51, unit="taps", min=3, max=511, doc="FIR length (the paper: 50th order = 51 taps)")
@@ -85,4 +99,5 @@ class EstimationSettings:
     differentiator: DifferentiatorSettings = field(default_factory=DifferentiatorSettings)
     alg3: Alg3Settings = field(default_factory=Alg3Settings)
     kalman: KalmanSettings = field(default_factory=KalmanSettings)
+    adaptive: AdaptiveSettings = field(default_factory=AdaptiveSettings)
     output_filter: OutputFilterSettings = field(default_factory=OutputFilterSettings)

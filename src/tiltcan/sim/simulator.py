@@ -13,8 +13,8 @@ from tiltcan.errors import SimulationError
 from tiltcan.sim import sensors as S
 from tiltcan.sim.dynamics import DEFAULT_STEP, Trajectory, integrate, pivot_acceleration
 from tiltcan.sim.rig import Rig
-from tiltcan.sim.scenarios import get_scenario
-from tiltcan.sim.vibration import generate, parse_vibration
+from tiltcan.sim.scenarios import Scenario, get_scenario
+from tiltcan.sim.vibration import BaseVibration, generate, parse_vibration
 
 Array = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -76,7 +76,7 @@ class SimResult:
 
 
 def simulate(
-    scenario: str = "sigmoid",
+    scenario: str | Scenario = "sigmoid",
     seconds: float | None = None,
     vibration: str | None = None,
     seed: int = 0,
@@ -85,14 +85,19 @@ def simulate(
     faults: S.FrameFaults | None = None,
     step: float = DEFAULT_STEP,
     progress: Callable[[float], None] | None = None,
+    lateral_ms2: float = 0.0,
 ) -> SimResult:
     """Simulate ``scenario`` (see ``SCENARIOS``) for ``seconds`` (default: the scenario's).
 
     ``vibration`` is a level name or custom spec (see ``parse_vibration``;
     default: the scenario's). All randomness comes from ``seed``. ``progress``
     is called with the completed fraction (0..1) during integration.
+    ``scenario`` may also be a :class:`Scenario` object (the evaluation library's).
+    ``lateral_ms2`` adds a constant world-lateral acceleration of the base (a steady
+    turn's centripetal acceleration, uncompensated).
     """
-    spec = get_scenario(scenario)
+    spec = scenario if isinstance(scenario, Scenario) else get_scenario(scenario)
+    scenario = spec.name
     seconds = spec.seconds if seconds is None else float(seconds)
     if not (math.isfinite(seconds) and 0 < seconds <= MAX_SECONDS):
         raise SimulationError(f"seconds must be in (0, {MAX_SECONDS:g}], got {seconds!r}")
@@ -107,6 +112,13 @@ def simulate(
     streams = [np.random.default_rng(s) for s in np.random.SeedSequence(int(seed)).spawn(10)]
     motion = spec.motion(seconds, int(seed))
     base = generate(profile, seconds, streams[0])
+    if lateral_ms2:
+        if not math.isfinite(lateral_ms2):
+            raise SimulationError(f"lateral_ms2 must be finite, got {lateral_ms2!r}")
+        n = int(math.ceil((seconds + 0.1) / base.dt)) + 2 if base.ax.size == 0 else base.ax.size
+        ax = base.ax if base.ax.size else np.zeros(n)
+        ay = base.ay if base.ay.size else np.zeros(n)
+        base = BaseVibration(base.dt, ax + float(lateral_ms2), ay)
     traj = integrate(rig, motion, base, seconds, step=step, progress=progress)
 
     def physics(t: Array) -> tuple[Array, Array, Array, Array, Array, Array]:

@@ -1,0 +1,186 @@
+"""Run tiltcan's estimators and the classic peers over the scenario library; print tables.
+
+    .venv/bin/python -m tiltcan.evaluation.library_eval [--seeds report|tune|N,M] [--classes static,chirp]
+        [--jobs 2] [--vibrations none,idle,ride] [--markdown]
+
+Settings: the estimation defaults with each rig's true normalised parameters (no
+``tiltcan calibrate`` yet: what a perfect calibration would give). Every estimator is
+read on a 10 ms grid; RMS error after ``scored_from`` (1 s start-up; a static hold
+after 4 s of settling). Peers' errors are cached under ``.cache/peers/`` (gitignored),
+keyed by the case and the peers module's source, so a changed peer is re-run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import hashlib
+import json
+import math
+import sys
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import numpy as np
+
+from tiltcan.estimation import EstimationSettings, EstimatorBank
+from tiltcan.estimation.settings import Alg3Settings, PendulumSettings
+from tiltcan.evaluation import peers as peers_mod
+from tiltcan.sim.library import CLASSES, REPORT_SEEDS, RIGS, TUNE_SEEDS, VIBRATIONS, Case, cases, scored_from
+
+ROOT = Path(__file__).resolve().parents[3]
+CACHE = ROOT / ".cache" / "peers"
+EVERY = 0.01
+OURS = ("pendulum", "model", "kalman", "adaptive")
+
+
+def rig_settings(result, base: EstimationSettings | None = None) -> EstimationSettings:
+    """The defaults with the rig's true normalised parameters (what calibration will give)."""
+    base = base or EstimationSettings()
+    p = result.rig.normalised()
+    lever = result.rig.l12 / result.rig.gravity
+    return dataclasses.replace(
+        base,
+        pendulum=PendulumSettings(damping=p["damping"], inertia=p["inertia"], lever=lever),
+        alg3=Alg3Settings(k=p["damping"], l=p["inertia"], m=lever - p["inertia"], n=0.0),
+    )
+
+
+def replay(bank: EstimatorBank, result, names: tuple[str, ...]) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """Feed the samples in receive-time order; read ``names`` every EVERY s."""
+    kinds = np.concatenate([np.zeros(result.pendulum_t.size), np.ones(result.gyro_t.size),
+                            np.full(result.accel_t.size, 2.0)])
+    ts = np.concatenate([result.pendulum_t, result.gyro_t, result.accel_t])
+    a = np.concatenate([result.pendulum_deg, result.gyro_dps, result.accel_x])
+    b = np.concatenate([np.zeros(result.pendulum_t.size), np.zeros(result.gyro_t.size), result.accel_y])
+    order = np.lexsort((kinds, ts))
+    out_t: list[float] = []
+    out: dict[str, list[float]] = {n: [] for n in names}
+    due = float(ts[order[0]]) + EVERY
+    on = (bank.on_pendulum, bank.on_gyro)
+    for t, k, x, y in zip(ts[order].tolist(), kinds[order].tolist(), a[order].tolist(), b[order].tolist()):
+        while due <= t:
+            est = bank.estimates()
+            out_t.append(due)
+            for n in names:
+                out[n].append(est.value(n))
+            due += EVERY
+        if k == 2.0:
+            bank.on_accel(t, x, y)
+        else:
+            on[int(k)](t, x)
+    return np.asarray(out_t), {n: np.asarray(v) for n, v in out.items()}
+
+
+def _rms(e: np.ndarray) -> float:
+    return float(np.sqrt(np.nanmean(e * e)))
+
+
+def _peer_key(case: Case) -> Path:
+    src = Path(peers_mod.__file__).read_bytes()
+    h = hashlib.sha1(src + case.name.encode() + repr(case).encode()).hexdigest()[:16]
+    return CACHE / f"{h}.json"
+
+
+def evaluate_case(case: Case, settings_base: EstimationSettings | None = None) -> dict[str, float]:
+    """RMS error (deg) of tiltcan's estimators and every peer on one case."""
+    result = case.simulate()
+    bank = EstimatorBank(rig_settings(result, settings_base))
+    t, est = replay(bank, result, OURS)
+    truth = result.truth_at(t)
+    sel = t > scored_from(case)
+    out = {n: _rms(v[sel] - truth[sel]) for n, v in est.items()}
+    key = _peer_key(case)
+    if key.exists():
+        out.update(json.loads(key.read_text()))
+    else:
+        pe = peers_mod.run_peers(result, t)
+        rms = {n: _rms(v[sel] - truth[sel]) for n, v in pe.items()}
+        key.parent.mkdir(parents=True, exist_ok=True)
+        key.write_text(json.dumps(rms))
+        out.update(rms)
+    return out
+
+
+def _job(args: tuple[Case, EstimationSettings | None]) -> tuple[str, dict[str, float]]:
+    return args[0].name, evaluate_case(*args)
+
+
+def run(case_list: list[Case], jobs: int = 2, base: EstimationSettings | None = None) -> dict[str, dict[str, float]]:
+    if jobs <= 1:
+        return dict(map(_job, [(c, base) for c in case_list]))
+    with ProcessPoolExecutor(max_workers=min(jobs, 2)) as pool:
+        return dict(pool.map(_job, [(c, base) for c in case_list], chunksize=2))
+
+
+def best_peer(row: dict[str, float]) -> tuple[str, float]:
+    name = min(peers_mod.PEERS, key=lambda n: row[n])
+    return name, row[name]
+
+
+def tables(case_list: list[Case], res: dict[str, dict[str, float]], markdown: bool = False) -> str:
+    cols = ("pendulum", "kalman", "adaptive", "best peer", "ratio")
+    lines: list[str] = []
+    for cls in CLASSES:
+        mine = [c for c in case_list if c.cls == cls]
+        if not mine:
+            continue
+        lines.append(f"\n**{cls}** (mean / worst RMS deg over rigs x seeds; ratio = adaptive / best peer, per case)\n")
+        lines.append("| variant | vibration | " + " | ".join(cols) + " |")
+        lines.append("|---|---|" + "---|" * len(cols))
+        groups: dict[tuple[str, str], list[Case]] = {}
+        for c in mine:
+            groups.setdefault((c.variant, c.vibration), []).append(c)
+        for (variant, vib), cs in groups.items():
+            cells = []
+            for col in cols:
+                if col == "best peer":
+                    v = [best_peer(res[c.name])[1] for c in cs]
+                elif col == "ratio":
+                    v = [res[c.name]["adaptive"] / best_peer(res[c.name])[1] for c in cs]
+                else:
+                    v = [res[c.name][col] for c in cs]
+                cells.append(f"{np.mean(v):.3f} / {np.max(v):.3f}")
+            names = sorted({best_peer(res[c.name])[0] for c in cs})
+            cells[3] += " (" + ", ".join(names) + ")"
+            lines.append(f"| {variant} | {vib} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def _seeds(text: str) -> tuple[int, ...]:
+    return {"report": REPORT_SEEDS, "tune": TUNE_SEEDS}.get(text) or tuple(int(s) for s in text.split(","))
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seeds", default="report")
+    ap.add_argument("--classes", default=",".join(CLASSES))
+    ap.add_argument("--vibrations", default=",".join(VIBRATIONS))
+    ap.add_argument("--rigs", default=",".join(r.name for r in RIGS))
+    ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--json", type=Path, help="also write every case's numbers here")
+    args = ap.parse_args(argv)
+    try:
+        seeds = _seeds(args.seeds)
+    except ValueError:
+        print(f"library_eval: bad --seeds {args.seeds!r} (report, tune or N,M,...)", file=sys.stderr)
+        return 2
+    bad = [c for c in args.classes.split(",") if c not in CLASSES]
+    if bad:
+        print(f"library_eval: unknown class {bad[0]!r} (known: {', '.join(CLASSES)})", file=sys.stderr)
+        return 2
+    rigs = [r for r in RIGS if r.name in args.rigs.split(",")]
+    case_list = list(cases(seeds, args.classes.split(","), args.vibrations.split(","), rigs))
+    res = run(case_list, args.jobs)
+    print(tables(case_list, res))
+    worse = [(n, r["adaptive"], *best_peer(r)) for n, r in res.items() if r["adaptive"] > best_peer(r)[1]]
+    print(f"\n{len(res)} cases; adaptive worse than the best peer on {len(worse)}")
+    for n, a, p, v in sorted(worse, key=lambda w: w[1] / w[3], reverse=True)[:15]:
+        print(f"  {n}: adaptive {a:.3f} vs {p} {v:.3f}")
+    if args.json:
+        args.json.write_text(json.dumps(res, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
