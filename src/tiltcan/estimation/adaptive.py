@@ -21,17 +21,83 @@ from __future__ import annotations
 
 import math
 
+from tiltcan.estimation.algorithms import DEG, RAD
 from tiltcan.estimation.kalman import FloatEngine
-from tiltcan.estimation.settings import AdaptiveSettings
+from tiltcan.estimation.pendulum_model import PendulumModel
+from tiltcan.estimation.settings import AdaptiveSettings, PendulumSettings
 
 _NAN = math.nan
+
+
+class NonlinearPendulum:
+    """The pendulum's swing psi from the gyro, without linearising (docs/physics.md).
+
+    Normalised by m g l_p, with the pivot's acceleration from the body's rotation
+    (J = l12 / g), the pivot otherwise at rest:
+
+        L psi_dd = -sin psi + J theta_dd cos phi - J theta_d^2 sin phi - K (psi_d - theta_d)
+
+    (eq. 18 plus the pivot terms; phi = theta - psi). With p = L psi_d - J theta_d cos phi
+    the body's angular acceleration drops out (nothing is differentiated):
+
+        psi_d = (p + J theta_d cos phi) / L
+        p_d   = -sin psi - K (psi_d - theta_d) - J theta_d psi_d sin phi
+
+    Heun's method per gyro sample, the rate linear in between, phi the newest encoder
+    angle. Linearised it is :class:`PendulumModel`'s L psi_dd + K psi_d + psi = K theta_d + J theta_dd.
+    """
+
+    __slots__ = ("_k", "_l", "_j", "psi", "_p", "_u", "_t", "started")
+
+    def __init__(self, pendulum: PendulumSettings) -> None:
+        self.configure(pendulum)
+        self.psi = self._p = self._u = self._t = 0.0
+        self.started = False
+
+    def configure(self, pendulum: PendulumSettings) -> None:
+        self._k, self._l, self._j = pendulum.damping, pendulum.inertia, pendulum.lever
+
+    def _f(self, psi: float, p: float, u: float, cphi: float, sphi: float) -> tuple[float, float]:
+        k, j = self._k, self._j
+        psi_d = (p + j * u * cphi) / self._l
+        return psi_d, -math.sin(psi) - k * (psi_d - u) - j * u * psi_d * sphi
+
+    def step(self, t: float, rate_dps: float, phi_deg: float, restart: bool) -> None:
+        u = rate_dps * DEG
+        ph = 0.0 if phi_deg != phi_deg else phi_deg * DEG
+        cphi, sphi = math.cos(ph), math.sin(ph)
+        if restart or not self.started or self._l <= 0.0:
+            self.psi = math.asin(max(-1.0, min(1.0, self._k * u)))  # steady state for this rate
+            self._p = -self._j * u * cphi
+            self._u, self._t, self.started = u, t, True
+            return
+        h = t - self._t
+        psi, p = self.psi, self._p
+        d1, e1 = self._f(psi, p, self._u, cphi, sphi)
+        d2, e2 = self._f(psi + h * d1, p + h * e1, u, cphi, sphi)
+        psi = psi + 0.5 * h * (d1 + d2)
+        if not -3.0 < psi < 3.0:  # over the top (or a non-finite input): restart at the steady state
+            self.started = False
+            self.step(t, rate_dps, phi_deg, True)
+            return
+        self.psi = psi
+        self._p = p + 0.5 * h * (e1 + e2)
+        self._u, self._t = u, t
+
+    @property
+    def psi_deg(self) -> float:
+        return self.psi * RAD if self.started else math.nan
 
 
 class AdaptiveTilt:
     """Call :meth:`on_gyro` per gyro sample (bias not removed), :meth:`on_measurement` per model sample."""
 
-    def __init__(self, settings: AdaptiveSettings) -> None:
+    def __init__(self, settings: AdaptiveSettings, pendulum: PendulumSettings) -> None:
         self.engine = FloatEngine()
+        self.pmodel = PendulumModel(pendulum)
+        self.nmodel = NonlinearPendulum(pendulum)
+        self._phi = _NAN
+
         self.initialised = False
         self._gt = -math.inf
         self._gv = _NAN
@@ -42,7 +108,11 @@ class AdaptiveTilt:
         self._s = 0.0  # innovation power, deg^2
         self.configure(settings)
 
-    def configure(self, s: AdaptiveSettings) -> None:
+    def configure(self, s: AdaptiveSettings, pendulum: PendulumSettings | None = None) -> None:
+        if pendulum is not None:
+            self.pmodel.configure(pendulum)
+            self.nmodel.configure(pendulum)
+        self._nonlinear = s.nonlinear
         self.settings = s
         self._qg = s.gyro_noise**2
         self._qb = s.bias_walk**2
@@ -58,6 +128,20 @@ class AdaptiveTilt:
         return min(max(self._gain * self._s, self._rmin), self._rmax)
 
     def on_gyro(self, t: float, rate: float, gap: bool) -> None:
+        self._kf_gyro(t, rate, gap)
+        if self._nonlinear:
+            self.nmodel.step(t, rate - self.bias_or_zero, self._phi, gap)
+        else:
+            self.pmodel.step(t, rate - self.bias_or_zero, gap)
+
+    def on_pendulum(self, t: float, phi: float) -> None:
+        self._phi = phi
+        psi = self.nmodel.psi_deg if self._nonlinear else self.pmodel.psi_deg
+        if psi != psi:
+            return
+        self.on_measurement(t, phi + psi)
+
+    def _kf_gyro(self, t: float, rate: float, gap: bool) -> None:
         if gap or self._gt == -math.inf:
             if self.initialised:
                 self._flush()

@@ -97,7 +97,7 @@ class EstimatorBank:
         self._model = _NAN
         self._build_channels(settings)
         self._kalman = TiltKalman(settings.kalman)
-        self._adaptive = AdaptiveTilt(settings.adaptive)
+        self._adaptive = AdaptiveTilt(settings.adaptive, settings.pendulum)
         self._pmodel = PendulumModel(settings.pendulum)
         self._filter: OutputFilter | None = None
         self._apply(settings)
@@ -125,7 +125,7 @@ class EstimatorBank:
         self._z_index = _PENDULUM_MEASUREMENTS.index(m) if m in _PENDULUM_MEASUREMENTS else -1
         self._z_accel = m == "accel"
         self._kalman.configure(s.kalman)
-        self._adaptive.configure(s.adaptive)
+        self._adaptive.configure(s.adaptive, s.pendulum)
         self._pmodel.configure(s.pendulum)
         of = s.output_filter
         if not of.enabled:
@@ -185,7 +185,7 @@ class EstimatorBank:
             alg[1] = alg[2] = self._model = _NAN
         if c1:
             self._asin_saturated = True
-        self._adaptive.on_measurement(t, self._model)
+        self._adaptive.on_pendulum(t, phi_deg)
         i = self._z_index
         if i >= 0:
             self._kalman.on_measurement(t, (phi_deg, alg[0], alg[1], alg[2], self._model)[i])

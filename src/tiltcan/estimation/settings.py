@@ -77,6 +77,7 @@ class AdaptiveSettings:
     innovation_tau: float = setting(1.0, unit="s", min=0.001, max=600.0, doc="time constant of the innovation power")
     update_hz: float = setting(50.0, unit="Hz", min=0.1, max=10000.0, doc="at most this many measurement updates per second")
     initial_bias: float = setting(2.0, unit="deg/s", min=0.0, exclusive_min=True, max=100.0, doc="1-sigma gyro bias at start")
+    nonlinear: bool = setting(True, doc="the pendulum model without linearising in psi (large swings)")
 
 
 @dataclass(frozen=True)

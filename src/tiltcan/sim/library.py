@@ -40,7 +40,7 @@ class LibraryRig:
 
 
 RIGS: tuple[LibraryRig, ...] = (
-    LibraryRig("A", Rig(), 12, "the simulator's default rig: f_n 2.0 Hz, zeta 0.09, l12 0.20 m, 12-bit"),
+    LibraryRig("A", Rig(), 12, "the simulator's default rig: f_n 2.0 Hz, zeta 0.24, l12 0.20 m, 12-bit"),
     LibraryRig(
         "B",
         Rig(mass=0.10, cg_distance=0.06, inertia=4.5e-4, damping=2.5e-3, coulomb=6e-5, l12=0.15),
@@ -49,9 +49,9 @@ RIGS: tuple[LibraryRig, ...] = (
     ),
     LibraryRig(
         "C",
-        Rig(mass=0.04, cg_distance=0.03, inertia=4.5e-5, damping=1.2e-4, coulomb=3e-6, l12=0.30),
+        Rig(mass=0.04, cg_distance=0.03, inertia=4.5e-5, damping=2.5e-4, coulomb=3e-6, l12=0.30),
         16,
-        "short, light, lightly damped pendulum (f_n 2.6 Hz), pivot above the IMU, 16-bit",
+        "short, light pendulum (f_n 2.6 Hz, zeta 0.17), pivot above the IMU, 16-bit",
     ),
 )
 
@@ -109,7 +109,7 @@ def _motion(cls: str, variant: str, seconds: float, seed: int, rig: Rig) -> Moti
         return Steps(levels, (0.0,) + times[:-1], float(rng.uniform(0.08, 0.2)))
     if cls == "chirp":
         f_n = rig.natural_frequency_hz
-        return Chirp(float(rng.uniform(3, 6)), 0.2, 2.5 * f_n, seconds)
+        return Chirp(float(rng.uniform(2, 5)), 0.2, 2.5 * f_n, seconds)
     if cls == "rider":
         return rider_lean(seconds, seed * 7 + len(variant), peak_deg=float(rng.uniform(20, 40)))
     raise ValueError(f"unknown scenario class {cls!r}")
