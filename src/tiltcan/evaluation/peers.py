@@ -18,6 +18,8 @@ Configurations (the textbook ones, not tuned on the library):
   axis; tilt = roll of the quaternion.
 * ``mahony-accel`` / ``mahony-pend``: ``ahrs.filters.Mahony`` (k_P 1.0, k_I 0.3,
   the package's defaults), same mapping.
+  Note: ahrs' ``updateIMU`` returns the quaternion unchanged when the gyro reads exactly
+  zero (no accelerometer correction either); a simulated gyro never does.
 """
 
 from __future__ import annotations
