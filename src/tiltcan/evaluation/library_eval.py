@@ -147,6 +147,18 @@ def tables(case_list: list[Case], res: dict[str, dict[str, float]], markdown: bo
     return "\n".join(lines)
 
 
+def lateral_table(case_list: list[Case], res: dict[str, dict[str, float]], lateral: float) -> str:
+    names = ("pendulum", "kalman", "adaptive", *peers_mod.PEERS)
+    apparent = math.degrees(math.atan2(lateral, 9.80665))
+    lines = [f"lateral {lateral:g} m/s^2 (apparent vertical off by {apparent:.2f} deg): mean RMS deg per class",
+             "| class | " + " | ".join(names) + " |", "|---|" + "---|" * len(names)]
+    for cls in CLASSES:
+        cs = [c for c in case_list if c.cls == cls]
+        if cs:
+            lines.append(f"| {cls} | " + " | ".join(f"{np.mean([res[c.name][n] for c in cs]):.2f}" for n in names) + " |")
+    return "\n".join(lines)
+
+
 def _seeds(text: str) -> tuple[int, ...]:
     return {"report": REPORT_SEEDS, "tune": TUNE_SEEDS}.get(text) or tuple(int(s) for s in text.split(","))
 
@@ -159,6 +171,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--rigs", default=",".join(r.name for r in RIGS))
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--json", type=Path, help="also write every case's numbers here")
+    ap.add_argument("--lateral", type=float, default=0.0,
+                    help="constant lateral acceleration of the base, m/s^2 (a steady turn, uncompensated): "
+                         "prints every estimator's and peer's mean RMS per class")
     args = ap.parse_args(argv)
     try:
         seeds = _seeds(args.seeds)
@@ -170,8 +185,11 @@ def main(argv: list[str] | None = None) -> int:
         print(f"library_eval: unknown class {bad[0]!r} (known: {', '.join(CLASSES)})", file=sys.stderr)
         return 2
     rigs = [r for r in RIGS if r.name in args.rigs.split(",")]
-    case_list = list(cases(seeds, args.classes.split(","), args.vibrations.split(","), rigs))
+    case_list = list(cases(seeds, args.classes.split(","), args.vibrations.split(","), rigs, args.lateral))
     res = run(case_list, args.jobs)
+    if args.lateral:
+        print(lateral_table(case_list, res, args.lateral))
+        return 0
     print(tables(case_list, res))
     worse = [(n, r["adaptive"], *best_peer(r)) for n, r in res.items() if r["adaptive"] > best_peer(r)[1]]
     print(f"\n{len(res)} cases; adaptive worse than the best peer on {len(worse)}")
