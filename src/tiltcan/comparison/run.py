@@ -1,6 +1,6 @@
 """Run tiltcan's estimators and the classic peers over the scenario library; print tables.
 
-    .venv/bin/python -m tiltcan.evaluation.library_eval [--seeds report|tune|N,M] [--classes static,chirp]
+    .venv/bin/python -m tiltcan.comparison.run [--seeds report|tune|N,M] [--classes static,chirp]
         [--jobs 2] [--vibrations none,idle,ride] [--markdown]
 
 Settings: the estimation defaults with each rig's true normalised parameters (no
@@ -25,7 +25,7 @@ import numpy as np
 
 from tiltcan.estimation import EstimationSettings, EstimatorBank
 from tiltcan.estimation.settings import Alg3Settings, PendulumSettings
-from tiltcan.evaluation import peers as peers_mod
+from tiltcan.comparison import peers as peers_mod
 from tiltcan.sim.library import CLASSES, REPORT_SEEDS, RIGS, TUNE_SEEDS, VIBRATIONS, Case, cases, scored_from
 
 ROOT = Path(__file__).resolve().parents[3]
@@ -178,11 +178,11 @@ def main(argv: list[str] | None = None) -> int:
     try:
         seeds = _seeds(args.seeds)
     except ValueError:
-        print(f"library_eval: bad --seeds {args.seeds!r} (report, tune or N,M,...)", file=sys.stderr)
+        print(f"comparison.run: bad --seeds {args.seeds!r} (report, tune or N,M,...)", file=sys.stderr)
         return 2
     bad = [c for c in args.classes.split(",") if c not in CLASSES]
     if bad:
-        print(f"library_eval: unknown class {bad[0]!r} (known: {', '.join(CLASSES)})", file=sys.stderr)
+        print(f"comparison.run: unknown class {bad[0]!r} (known: {', '.join(CLASSES)})", file=sys.stderr)
         return 2
     rigs = [r for r in RIGS if r.name in args.rigs.split(",")]
     case_list = list(cases(seeds, args.classes.split(","), args.vibrations.split(","), rigs, args.lateral))

@@ -13,7 +13,7 @@ import math
 import numpy as np
 import pytest
 
-from tiltcan.evaluation import peers
+from tiltcan.comparison import peers
 
 G = 9.80665
 

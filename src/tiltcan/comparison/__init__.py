@@ -1,0 +1,1 @@
+"""Comparison with classic peers on the scenario library (issue 10): peers.py, run.py."""
