@@ -37,7 +37,8 @@ def test_value_rejects_unknown_name():
 
 
 def test_at_rest_every_estimator_reads_the_tilt():
-    bank = EstimatorBank(EstimationSettings())
+    # adaptive as the primary: the bank runs it only then (every other estimator always)
+    bank = EstimatorBank(dataclasses.replace(EstimationSettings(), primary="adaptive"))
     feed_rest(bank, 0.0, 2.0, tilt_deg=3.0)
     est = bank.estimates()
     for name in ESTIMATORS:
@@ -45,7 +46,7 @@ def test_at_rest_every_estimator_reads_the_tilt():
 
 
 def test_bad_and_out_of_order_samples_are_ignored():
-    bank = EstimatorBank(EstimationSettings())
+    bank = EstimatorBank(dataclasses.replace(EstimationSettings(), primary="adaptive"))
     feed_rest(bank, 0.0, 0.5, tilt_deg=3.0)
     before = bank.estimates()
     bank.on_pendulum(0.1, 50.0)  # in the past

@@ -35,12 +35,14 @@ OURS = ("pendulum", "model", "kalman", "adaptive")
 
 
 def rig_settings(result, base: EstimationSettings | None = None) -> EstimationSettings:
-    """The defaults with the rig's true normalised parameters (what calibration will give)."""
+    """The defaults with the rig's true normalised parameters (what calibration will give),
+    ``adaptive`` as the primary (``kalman`` runs in every configuration)."""
     base = base or EstimationSettings()
     p = result.rig.normalised()
     lever = result.rig.l12 / result.rig.gravity
     return dataclasses.replace(
         base,
+        primary="adaptive",  # the bank runs the adaptive estimator only as the primary
         pendulum=PendulumSettings(damping=p["damping"], inertia=p["inertia"], lever=lever),
         alg3=Alg3Settings(k=p["damping"], l=p["inertia"], m=lever - p["inertia"], n=0.0),
     )

@@ -76,7 +76,7 @@ class Estimates(NamedTuple):
     n: float = _NAN
     supervision_cost: float = _NAN  # deg/s; nan until live supervision exists
     supervision_updates: int = 0
-    adaptive: float = _NAN  # issue 10's motion-adaptive estimator (docs/estimators.md)
+    adaptive: float = _NAN  # issue 10's estimator (docs/estimators.md); nan unless it is the primary
 
     def value(self, name: str) -> float:
         """The angle estimate called ``name`` (one of ESTIMATORS, or "model")."""
@@ -126,6 +126,8 @@ class EstimatorBank:
         self._z_accel = m == "accel"
         self._kalman.configure(s.kalman)
         self._adaptive.configure(s.adaptive, s.pendulum)
+        # the adaptive estimator runs only as the primary (no cost to the other configurations)
+        self._run_adaptive = s.primary == "adaptive"
         self._pmodel.configure(s.pendulum)
         of = s.output_filter
         if not of.enabled:
@@ -185,7 +187,8 @@ class EstimatorBank:
             alg[1] = alg[2] = self._model = _NAN
         if c1:
             self._asin_saturated = True
-        self._adaptive.on_pendulum(t, phi_deg)
+        if self._run_adaptive:
+            self._adaptive.on_pendulum(t, phi_deg)
         i = self._z_index
         if i >= 0:
             self._kalman.on_measurement(t, (phi_deg, alg[0], alg[1], alg[2], self._model)[i])
@@ -199,7 +202,8 @@ class EstimatorBank:
         gch.push(t, rate_dps)
         kalman = self._kalman
         kalman.on_gyro(t, rate_dps, gch.gap)
-        self._adaptive.on_gyro(t, rate_dps, gch.gap)
+        if self._run_adaptive:
+            self._adaptive.on_gyro(t, rate_dps, gch.gap)
         self._pmodel.step(t, rate_dps - kalman.bias_or_zero, gch.gap)
 
     def on_accel(self, t: float, ax: float, ay: float) -> None:
