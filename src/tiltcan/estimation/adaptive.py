@@ -1,6 +1,6 @@
-"""``adaptive``: the primary estimator of issue 10 -- the gyro-driven pendulum model fused
-with the gyro by a 2-state Kalman filter (eq. 8-11) whose measurement noise follows
-the measured innovation.
+"""``adaptive``: the estimator of issue 10 -- the gyro-driven pendulum model, without
+linearising in psi (:class:`NonlinearPendulum`), fused with the gyro by a 2-state
+Kalman filter (eq. 8-11) whose measurement noise follows the measured innovation.
 
 State x = [theta, b] as in eq. (8); prediction by the gyro (eq. 9, 11), exactly as
 ``kalman`` (the same float engine, the gyro integrated between updates). The
