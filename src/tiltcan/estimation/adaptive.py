@@ -1,0 +1,195 @@
+"""``adaptive``: the estimator of issue 10 -- the gyro-driven pendulum model, without
+linearising in psi (:class:`NonlinearPendulum`), fused with the gyro by a 2-state
+Kalman filter (eq. 8-11) whose measurement noise follows the measured innovation.
+
+State x = [theta, b] as in eq. (8); prediction by the gyro (eq. 9, 11), exactly as
+``kalman`` (the same float engine, the gyro integrated between updates). The
+measurement is the gyro-driven pendulum model's theta = phi + psi_model
+(docs/estimators.md). What adapts is R:
+
+    s_k = (1 - a) s_{k-1} + a y_k^2       (innovation power, a = dt / innovation_tau)
+    R_k = clip(gain * s_k, r_min^2, r_max^2)
+
+The model's error is what the innovation measures: small when the pendulum follows
+the model (still, slow lean, clean steps), large when vibration swings it or the
+motion drives it where the linear model is wrong (through the resonance, friction
+stick-slip). A large innovation means the measurement is noisy *now*, so the filter
+leans on the gyro for longer; a small one lets the pendulum re-anchor it quickly.
+"""
+
+from __future__ import annotations
+
+import math
+
+from tiltcan.estimation.algorithms import DEG, RAD
+from tiltcan.estimation.kalman import FloatEngine
+from tiltcan.estimation.pendulum_model import PendulumModel
+from tiltcan.estimation.settings import AdaptiveSettings, PendulumSettings
+
+_NAN = math.nan
+
+
+class NonlinearPendulum:
+    """The pendulum's swing psi from the gyro, without linearising (docs/physics.md).
+
+    Normalised by m g l_p, with the pivot's acceleration from the body's rotation
+    (J = l12 / g), the pivot otherwise at rest:
+
+        L psi_dd = -sin psi + J theta_dd cos phi - J theta_d^2 sin phi - K (psi_d - theta_d)
+
+    (eq. 18 plus the pivot terms; phi = theta - psi). With p = L psi_d - J theta_d cos phi
+    the body's angular acceleration drops out (nothing is differentiated):
+
+        psi_d = (p + J theta_d cos phi) / L
+        p_d   = -sin psi - K (psi_d - theta_d) - J theta_d psi_d sin phi
+
+    Heun's method per gyro sample, the rate linear in between, phi the newest encoder
+    angle. Linearised it is :class:`PendulumModel`'s L psi_dd + K psi_d + psi = K theta_d + J theta_dd.
+    """
+
+    __slots__ = ("_k", "_l", "_j", "psi", "_p", "_u", "_t", "started")
+
+    def __init__(self, pendulum: PendulumSettings) -> None:
+        self.configure(pendulum)
+        self.psi = self._p = self._u = self._t = 0.0
+        self.started = False
+
+    def configure(self, pendulum: PendulumSettings) -> None:
+        self._k, self._l, self._j = pendulum.damping, pendulum.inertia, pendulum.lever
+
+    def _f(self, psi: float, p: float, u: float, cphi: float, sphi: float) -> tuple[float, float]:
+        k, j = self._k, self._j
+        psi_d = (p + j * u * cphi) / self._l
+        return psi_d, -math.sin(psi) - k * (psi_d - u) - j * u * psi_d * sphi
+
+    def step(self, t: float, rate_dps: float, phi_deg: float, restart: bool) -> None:
+        u = rate_dps * DEG
+        ph = 0.0 if phi_deg != phi_deg else phi_deg * DEG
+        cphi, sphi = math.cos(ph), math.sin(ph)
+        if restart or not self.started or self._l <= 0.0:
+            self.psi = math.asin(max(-1.0, min(1.0, self._k * u)))  # steady state for this rate
+            self._p = -self._j * u * cphi
+            self._u, self._t, self.started = u, t, True
+            return
+        h = t - self._t
+        psi, p = self.psi, self._p
+        d1, e1 = self._f(psi, p, self._u, cphi, sphi)
+        d2, e2 = self._f(psi + h * d1, p + h * e1, u, cphi, sphi)
+        psi = psi + 0.5 * h * (d1 + d2)
+        if not -3.0 < psi < 3.0:  # over the top (or a non-finite input): restart at the steady state
+            self.started = False
+            self.step(t, rate_dps, phi_deg, True)
+            return
+        self.psi = psi
+        self._p = p + 0.5 * h * (e1 + e2)
+        self._u, self._t = u, t
+
+    @property
+    def psi_deg(self) -> float:
+        return self.psi * RAD if self.started else math.nan
+
+
+class AdaptiveTilt:
+    """Call :meth:`on_gyro` per gyro sample (bias not removed), :meth:`on_measurement` per model sample."""
+
+    def __init__(self, settings: AdaptiveSettings, pendulum: PendulumSettings) -> None:
+        self.engine = FloatEngine()
+        self.pmodel = PendulumModel(pendulum)
+        self.nmodel = NonlinearPendulum(pendulum)
+        self._phi = _NAN
+
+        self.initialised = False
+        self._gt = -math.inf
+        self._gv = _NAN
+        self._acc = 0.0
+        self._acc_dt = 0.0
+        self._next = -math.inf
+        self._last_update = -math.inf
+        self._s = 0.0  # innovation power, deg^2
+        self.configure(settings)
+
+    def configure(self, s: AdaptiveSettings, pendulum: PendulumSettings | None = None) -> None:
+        if pendulum is not None:
+            self.pmodel.configure(pendulum)
+            self.nmodel.configure(pendulum)
+        self._nonlinear = s.nonlinear
+        self.settings = s
+        self._qg = s.gyro_noise**2
+        self._qb = s.bias_walk**2
+        self._rmin = s.r_min**2
+        self._rmax = s.r_max**2
+        self._gain = s.gain
+        self._tau = s.innovation_tau
+        self._period = 1.0 / s.update_hz
+
+    @property
+    def r(self) -> float:
+        """The measurement variance in use now, deg^2."""
+        return min(max(self._gain * self._s, self._rmin), self._rmax)
+
+    def on_gyro(self, t: float, rate: float, gap: bool) -> None:
+        self._kf_gyro(t, rate, gap)
+        if self._nonlinear:
+            self.nmodel.step(t, rate - self.bias_or_zero, self._phi, gap)
+        else:
+            self.pmodel.step(t, rate - self.bias_or_zero, gap)
+
+    def on_pendulum(self, t: float, phi: float) -> None:
+        self._phi = phi
+        psi = self.nmodel.psi_deg if self._nonlinear else self.pmodel.psi_deg
+        if psi != psi:
+            return
+        self.on_measurement(t, phi + psi)
+
+    def _kf_gyro(self, t: float, rate: float, gap: bool) -> None:
+        if gap or self._gt == -math.inf:
+            if self.initialised:
+                self._flush()
+                self.engine.inflate(self._rmax * 100.0)
+            self._gt, self._gv = t, rate
+            return
+        dt = t - self._gt
+        self._acc += 0.5 * (self._gv + rate) * dt  # trapezoid
+        self._acc_dt += dt
+        self._gt, self._gv = t, rate
+
+    def on_measurement(self, t: float, z: float) -> None:
+        if self._gt == -math.inf or z != z:
+            return
+        if not self.initialised:
+            self.engine.load(z, 0.0, self._rmax, 0.0, self.settings.initial_bias**2)
+            self._acc = self._acc_dt = 0.0
+            self.initialised = True
+            self._s = self._rmax / max(self._gain, 1e-12)
+            self._next = self._last_update = t
+            return
+        if t < self._next:
+            return
+        self._next = max(self._next + self._period, t)
+        self._flush()
+        e = self.engine
+        z_aligned = z + (self._gv - e.b) * (self._gt - t)  # moved to the state's time
+        y = z_aligned - e.theta  # eq. 6
+        a = min(1.0, (t - self._last_update) / self._tau)
+        self._last_update = t
+        self._s += a * (y * y - self._s)  # innovation power
+        e.update(z_aligned, self.r)  # eq. 6-8
+
+    def _flush(self) -> None:
+        dt = self._acc_dt
+        if dt <= 0.0:
+            return
+        qg, qb = self._qg, self._qb
+        self.engine.predict(dt, self._acc / dt, qg * dt + qb * dt**3 / 3.0, -qb * dt * dt / 2.0, qb * dt)  # eq. 9, 4
+        self._acc = self._acc_dt = 0.0
+
+    @property
+    def angle(self) -> float:
+        if not self.initialised:
+            return _NAN
+        e = self.engine
+        return e.theta + self._acc - e.b * self._acc_dt
+
+    @property
+    def bias_or_zero(self) -> float:
+        return self.engine.b if self.initialised else 0.0
