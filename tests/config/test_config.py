@@ -69,7 +69,7 @@ def test_precedence_defaults_file_params_flags(tmp_path):
 
 
 @pytest.mark.parametrize("text, message", [
-    ("[bus]\nchanel = 'x'\n", r"unknown key 'bus.chanel' \(allowed here: channel, interface\)"),
+    ("[bus]\nchanel = 'x'\n", r"unknown key 'bus.chanel' \(allowed here: channel, interface, rcvbuf_bytes\)"),
     ("[estimation.kalman]\nmeasurement = 'gps'\n", r"'estimation.kalman.measurement' is 'gps'; allowed: accel, pendulum"),
     ("[estimation.differentiator]\nwindow = 1\n", r"'estimation.differentiator.window' is 1 samples; must be >= 2"),
     ("[estimation.kalman]\nmeasurement_noise = 0\n", r"measurement_noise' is 0.0 deg; must be > 0.0"),

@@ -221,8 +221,12 @@ def test_wall_clock_steps_do_not_disturb_the_time_base() -> None:
     stamps = [m.timestamp for m in p.fed]
     assert len(stamps) == 300
     assert all(b >= a for a, b in zip(stamps, stamps[1:]))  # never backwards
-    assert max(abs(s - (100.0 + 0.001 * i)) for i, s in enumerate(stamps)) < 0.011  # at worst the receive time
-    assert 1 <= d.timebase.fixups <= 20  # frames stamped before a step, read after it
+    # The offset is re-sampled when a stamp shows a step (one in the future, or one before
+    # the previous frame's), not at every wake-up: frames stamped before a step and read
+    # after it still map with the old offset, i.e. exactly; none needs the receive time.
+    assert max(abs(s - (100.0 + 0.001 * i)) for i, s in enumerate(stamps)) < 1e-6
+    assert d.timebase.fixups == 0
+    assert d.timebase.resamples <= 2 + 2 + 1  # start, the two steps, one status interval
     times = _fast_times(link)
     assert len(times) == pytest.approx(40, abs=1)  # outputs unaffected by the steps
 

@@ -48,7 +48,7 @@ def test_frames_due_together_leave_in_can_priority_order(sensors):
     p.start(0.0)
     ticks = [p.tick(0.01 * k + 1e-9) for k in range(101)]  # a live tick starts at or after its deadline
     full = ticks[0]
-    assert len(full) == 9
+    assert len(full) == 10  # every output message of the DBC, TiltDiagC included
     assert [f.arbitration_id for f in full] == sorted(f.arbitration_id for f in full)
     assert all(t[0].arbitration_id == 0x200 for t in ticks)
 
@@ -193,3 +193,35 @@ def test_a_frame_with_a_timestamp_going_back_is_invalid_not_lost(sensors):
     p, _ = _run(frames)
     c = p.counters
     assert (c.invalid_frames, c.frames_lost, c.e2e_errors) == (1, 0, 0)
+
+
+def test_shedding_is_degraded_counted_in_tilt_diag_c_and_not_counted_as_lost(sensors):
+    """The live loop sheds: TiltStatus DEGRADED (never OK) while it does, OK again after;
+    the shed frames are in DiagFramesShed, and the gap they leave in an input's alive
+    counter is not counted again in DiagFramesLost."""
+    p = Pipeline(load_settings())
+    frames = sensors.stream(0.0, 3.0, RATES)
+    first = {}
+    for i, f in enumerate(frames):
+        if f.timestamp >= 1.0:
+            first.setdefault(f.arbitration_id, i)
+    shed = set(first.values())  # one frame of each sensor the loop had no budget for
+    resume = max(shed) + 1
+    out: list[can.Message] = []
+    status = {}
+    for i, f in enumerate(frames):
+        if i in shed:
+            continue
+        if i == resume:
+            p.note_shed(len(shed), set(first))
+        p.shedding = 1.0 <= f.timestamp < 2.0
+        out += p.tick(f.timestamp) if f.timestamp >= p.next_due() else []
+        p.feed(f)
+    est = _decoded(p, out, "TiltEstimate")
+    for t, v in est:
+        status.setdefault(int(t), set()).add(STATUS[v["TiltStatus"]])
+    assert status[1] == {"DEGRADED"} and "OK" in status[0] and status[2] == {"OK"}
+    diag = [v for _, v in _decoded(p, out, "TiltDiagC")]
+    assert diag[-1]["DiagFramesShed"] == 3 and p.counters.frames_lost == 0
+    assert {v["DiagShedding"] for v in diag} == {0, 1}
+    assert diag[-1]["DiagFramesInRate"] == 65535  # SNA: not live, no load figures

@@ -91,7 +91,27 @@ KNOWN = [
     ("GyroRate", {"GyroRate": 500.0}, 0, "00 20 A1 07 00 00 00"),
     ("AccelXY", {"AccelX": 9.8066, "AccelY": -0.0001}, 7, "07 12 7F 01 FF FF FF"),  # 98066 = 0x017F12
     ("TiltEstimate", {"TiltStatus": 1, "TiltAngle": 0.001, "TiltRate": -0.002}, 5, "15 01 00 00 FE FF FF"),
+    # shedding bit 12 (0x10 in byte 1), 1234 shed = 0x04D2, 1500 frames/s = 0x05DC,
+    # CPU 37.5 % at 0.5 %/bit = 75 = 0x4B, p99 lateness 2.3 ms at 0.1 ms/bit = 23 = 0x17
+    ("TiltDiagC", {"DiagShedding": 1, "DiagFramesShed": 1234, "DiagFramesInRate": 1500,
+                   "DiagCpuLoad": 37.5, "DiagTickLateP99": 2.3}, 9, "19 D2 04 DC 05 4B 17"),
 ]
+
+
+def test_tilt_diag_c_layout(db):
+    """TiltDiagC (0x222): 100 ms, E2E header, load figures with SNA when not live."""
+    m = db.get_message_by_name("TiltDiagC")
+    assert (m.frame_id, m.length, m.cycle_time, m.senders) == (0x222, 8, 100, ["TILTCAN"])
+    assert [s.name for s in m.signals][:2] == ["TiltDiagCCrc", "TiltDiagCCounter"]
+    for name in ("DiagFramesInRate", "DiagCpuLoad", "DiagTickLateP99"):
+        assert "SNA" in {str(v) for v in m.get_signal_by_name(name).choices.values()}, name
+
+
+def test_tilt_diag_c_not_live_is_sna_and_shed_saturates():
+    codec = Codec(DBC)
+    msg = codec.encode("TiltDiagC", {"DiagShedding": 0, "DiagFramesShed": 70000, "DiagFramesInRate": math.nan,
+                                     "DiagCpuLoad": math.nan, "DiagTickLateP99": math.nan}, 0.0, counter=0)
+    assert bytes(msg.data[1:]) == bytes.fromhex("00 FF FF FF FF FF FF")  # 65535 shed (clamped), then SNA
 
 
 @pytest.mark.parametrize("name, signals, counter, payload", KNOWN)

@@ -13,12 +13,16 @@ import enum
 import errno
 import logging
 import math
+import socket
+from dataclasses import dataclass, field
 from typing import Callable, Iterable
 
 import can
 
 from tiltcan.errors import BusError
+from tiltcan.live import rawcan
 from tiltcan.live.clock import Clock
+from tiltcan.live.load import keep_newest
 from tiltcan.live.settings import BusSettings
 
 log = logging.getLogger(__name__)
@@ -102,6 +106,19 @@ class SendResult(enum.Enum):
     DOWN = "down"        # no bus at the moment
 
 
+@dataclass
+class Drained:
+    """One wake-up's input: the frames to handle (oldest first) and what was shed."""
+
+    frames: list[can.Message]
+    read: int = 0        # frames taken off the socket
+    shed: int = 0        # read but not handled (over budget), plus kernel drops
+    shed_ids: set[int] = field(default_factory=set)
+
+
+_EMPTY: list[can.Message] = []
+
+
 class BusManager:
     """One python-can bus with reconnect and backoff.
 
@@ -133,6 +150,12 @@ class BusManager:
         self.reopens = 0
         self.down_since: float | None = None
         self.last_fault: str = ""
+        # SocketCAN: python-can's CAN_RAW socket, read in batches (rawcan), else None
+        self.raw: rawcan.BatchReceiver | None = None
+        self._sock: socket.socket | None = None
+        self._drops0 = 0
+        self.kernel_drops = 0
+        self.rcvbuf = 0  # the receive buffer the kernel granted (bytes), 0 if not SocketCAN
 
     @property
     def name(self) -> str:
@@ -148,8 +171,96 @@ class BusManager:
             self.bus = self.factory(self.settings, self.filters)
         except (OSError, can.CanError, ValueError, ImportError) as exc:
             raise BusError(f"cannot open CAN bus {self.name}: {_reason(exc)}") from exc
-        log.info("CAN bus %s open, receiving IDs %s", self.name,
-                 " ".join(f"0x{f['can_id']:03X}" for f in self.filters) or "none")
+        self._attach(self.bus)
+        log.info("CAN bus %s open, receiving IDs %s%s", self.name,
+                 " ".join(f"0x{f['can_id']:03X}" for f in self.filters) or "none",
+                 f"; batch receive, SO_RCVBUF {self.rcvbuf} bytes" if self.raw else "")
+
+    def _attach(self, bus: can.BusABC) -> None:
+        """Batch receive and plain sends on a SocketCAN bus's own socket (see rawcan)."""
+        self.raw, self._sock = None, None
+        sock = getattr(bus, "socket", None)
+        if self.settings.interface != "socketcan" or not isinstance(sock, socket.socket) or not rawcan.available():
+            return
+        want = self.settings.rcvbuf_bytes
+        if want > 0:
+            sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, want)
+        self.rcvbuf = sock.getsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF)
+        self.raw, self._sock = rawcan.BatchReceiver(sock, RAW_BATCH), sock
+        self._drops0 = 0
+
+    def drain(self, budget: int, per_id: int, max_read: int) -> Drained:
+        """Every frame pending (up to ``max_read``), without blocking: the newest
+        ``per_id`` of each ID, at most ``budget``, to handle; the rest shed (oldest first).
+
+        SocketCAN: one ``recvmmsg`` per ``RAW_BATCH`` frames, kernel timestamps from
+        the ancillary data, frames built only for what is kept. Other interfaces:
+        python-can's ``recv(0)`` until it returns None. A down bus is reopened when due.
+        """
+        bus = self.bus
+        if bus is None:
+            self.recv(-math.inf)
+            return Drained(_EMPTY)
+        if self.raw is None:
+            return self._drain_generic(bus, budget, per_id, max_read)
+        try:
+            return self._drain_raw(self.raw, budget, per_id, max_read)
+        except OSError as exc:
+            self._fault(exc, sending=False)
+            return Drained(_EMPTY)
+
+    def _drain_generic(self, bus: can.BusABC, budget: int, per_id: int, max_read: int) -> Drained:
+        got: list[can.Message] = []
+        for _ in range(max_read):
+            msg = self._receive(bus, 0.0)
+            if msg is None:
+                break
+            got.append(msg)
+        out = Drained(got, len(got))
+        if len(got) > per_id:
+            keep = keep_newest([m.arbitration_id for m in got], budget, per_id)
+            if keep is not None:
+                out.frames = [got[i] for i in keep]
+                kept = set(keep)
+                out.shed_ids = {m.arbitration_id for i, m in enumerate(got) if i not in kept}
+                out.shed = len(got) - len(keep)
+        return out
+
+    def _drain_raw(self, raw: rawcan.BatchReceiver, budget: int, per_id: int, max_read: int) -> Drained:
+        out = Drained([])
+        kept: list[rawcan.RawFrame] = []
+        while out.read < max_read:
+            n = raw.receive()
+            if n == 0:
+                break
+            out.read += n
+            keep = keep_newest(raw.ids(n), budget, per_id) if n > per_id else None
+            if keep is None:
+                kept += [raw.frame(i) for i in range(n)]
+            else:
+                ids = raw.ids(n)
+                kept_set = set(keep)
+                out.shed += n - len(keep)
+                out.shed_ids.update(ids[i] & rawcan.CAN_EFF_MASK for i in range(n) if i not in kept_set)
+                kept += [raw.frame(i) for i in keep]
+            if n < raw.batch:
+                break
+        if len(kept) > per_id and out.read > raw.batch:  # several batches: the newest of them all
+            keep = keep_newest([f[1] for f in kept], budget, per_id)
+            if keep is not None:
+                kept_set = set(keep)
+                out.shed += len(kept) - len(keep)
+                out.shed_ids.update(f[1] & rawcan.CAN_EFF_MASK for i, f in enumerate(kept) if i not in kept_set)
+                kept = [kept[i] for i in keep]
+        drops = raw.drops - self._drops0
+        if drops > 0:
+            self._drops0 = raw.drops
+            self.kernel_drops += drops
+            out.shed += drops
+        if out.read and not self.healthy:
+            self._mark_healthy()
+        out.frames = [_message(*f) for f in kept]
+        return out
 
     def set_input_ids(self, ids: Iterable[int]) -> None:
         self.filters = receive_filters(ids)
@@ -194,7 +305,10 @@ class BusManager:
         if self.bus is None:
             return SendResult.DOWN
         try:
-            self.bus.send(msg, timeout=0.0)
+            if self._sock is not None:
+                rawcan.send_frame(self._sock, msg.arbitration_id, bytes(msg.data), msg.is_extended_id)
+            else:
+                self.bus.send(msg, timeout=0.0)
         except (can.CanError, OSError) as exc:
             return self._fault(exc, sending=True)
         if not self.healthy:
@@ -249,9 +363,15 @@ class BusManager:
         finally:
             can_log.setLevel(level)
         self.reopens += 1
+        try:
+            self._attach(self.bus)
+        except OSError as exc:
+            self._fault(exc, sending=False)
+            return
         log.debug("CAN bus %s reopened", self.name)
 
     def _shutdown(self) -> None:
+        self.raw, self._sock = None, None
         bus, self.bus = self.bus, None
         if bus is not None:
             try:
@@ -261,6 +381,22 @@ class BusManager:
 
     def close(self) -> None:
         self._shutdown()
+
+
+RAW_BATCH = 64  # frames per recvmmsg call
+
+
+def _message(stamp: float, can_id: int, data: bytes) -> can.Message:
+    return can.Message(
+        timestamp=stamp,
+        arbitration_id=can_id & rawcan.CAN_EFF_MASK,
+        is_extended_id=bool(can_id & rawcan.CAN_EFF_FLAG),
+        is_remote_frame=bool(can_id & rawcan.CAN_RTR_FLAG),
+        is_error_frame=bool(can_id & rawcan.CAN_ERR_FLAG),
+        dlc=len(data),
+        data=data,
+        check=False,
+    )
 
 
 def _reason(exc: BaseException) -> str:

@@ -9,6 +9,7 @@ operator steps the wall clock.
 
 from __future__ import annotations
 
+import math
 import time
 from typing import Protocol
 
@@ -27,7 +28,12 @@ class Clock(Protocol):
 
 
 class SystemClock:
-    """The real clocks: ``time.monotonic`` and ``time.time``."""
+    """The real clocks: ``time.monotonic`` and ``time.time``.
+
+    ``sleep_until`` is one ``clock_nanosleep(TIMER_ABSTIME)`` where glibc is reachable
+    (:mod:`tiltcan.live.rawcan`): no clock read to turn the deadline into a delay, and
+    none inside ``time.sleep`` (each is a real system call in the UML guest).
+    """
 
     def monotonic(self) -> float:
         return time.monotonic()
@@ -36,9 +42,21 @@ class SystemClock:
         return time.time()
 
     def sleep_until(self, deadline: float) -> None:
+        if _ABS_SLEEP is not None:
+            _ABS_SLEEP(deadline)
+            return
         delay = deadline - time.monotonic()
         if delay > 0:
             time.sleep(delay)
+
+
+def _abs_sleep():  # type: ignore[no-untyped-def]
+    from tiltcan.live import rawcan
+
+    return rawcan.sleep_until_monotonic if rawcan.available() else None
+
+
+_ABS_SLEEP = _abs_sleep()
 
 
 OFFSET_NOISE_S = 0.0005  # read jitter tolerated before the wall - monotonic offset moves
@@ -62,7 +80,15 @@ class TimeBase:
         self.offset = clock.wall() - clock.monotonic()
         self.now = 0.0
         self.fixups = 0
+        self.resamples = 0
+        self._last_stamp = -math.inf
         self.update()
+
+    def set_now(self, now: float) -> None:
+        """The loop's own clock read of this wake-up (no clock read here); the offset is
+        re-sampled by :meth:`update` once per status interval, and at once when a stamp
+        shows the wall clock stepped (see :meth:`to_monotonic`)."""
+        self.now = now
 
     def update(self) -> float:
         """Sample the clocks; returns the monotonic now.
@@ -81,12 +107,18 @@ class TimeBase:
         if after - before < OFFSET_NOISE_S and abs(sample - self.offset) > OFFSET_NOISE_S:
             self.offset = sample
         self.now = after
+        self.resamples += 1
         return after
 
     def to_monotonic(self, stamp: float) -> float:
         """A frame timestamp (wall-clock base) in the monotonic base."""
         mapped = stamp - self.offset
         now = self.now
+        if stamp < self._last_stamp:
+            # one socket's stamps never go back: the wall clock was stepped back
+            now = self.update()
+            mapped = stamp - self.offset
+        self._last_stamp = stamp
         if mapped > now + self._future:
             # Frames kept arriving while a long drain ran: 'now' is stale, not the stamp.
             # Giving this frame the stale 'now' could put it before a frame of the same

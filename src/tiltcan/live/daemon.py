@@ -23,6 +23,7 @@ from tiltcan.config import Settings
 from tiltcan.errors import TiltcanError
 from tiltcan.live.busio import BusFactory, BusManager, SendResult, default_factory, error_classes
 from tiltcan.live.clock import Clock, SystemClock, TimeBase
+from tiltcan.live.load import LoadMeter
 from tiltcan.live.logsetup import RateLimiter, set_level
 from tiltcan.live.notify import Notifier
 from tiltcan.live.scheduler import Scheduler
@@ -31,7 +32,7 @@ from tiltcan.live.status import LiveCounters, status_line, status_name
 log = logging.getLogger(__name__)
 
 ERROR_PAUSE_S = 0.005  # after an unexpected error, so a failing turn cannot spin
-MAX_FRAMES_PER_TURN = 1000  # a flood of frames must not delay the outputs
+READ_BATCHES = 8  # a wake-up reads at most this many budgets' worth of frames (the rest stay queued)
 
 
 class Daemon:
@@ -71,6 +72,8 @@ class Daemon:
         self.bus = BusManager(settings.bus, self.input_ids, self.clock, d.reconnect_min_s, d.reconnect_max_s, bus_factory)
         self.scheduler = Scheduler(pipeline, self.clock, d.overrun_ms / 1000.0, d.pre_drain_ms / 1000.0)
         self.counters = LiveCounters()
+        self.load = LoadMeter()
+        self.scheduler.late = self.load.late
         self._limiter = RateLimiter(d.error_log_interval_s, self.clock.monotonic)
         self._stop = threading.Event()
         self._reload = threading.Event()
@@ -127,7 +130,7 @@ class Daemon:
             while not self._stop.is_set():
                 try:
                     self._turn()
-                    now = clock.monotonic()
+                    now = self.scheduler.now  # this wake-up's clock read
                     last_clean = now
                 except Exception as exc:  # the loop must survive anything; logged and counted
                     now = clock.monotonic()
@@ -159,24 +162,29 @@ class Daemon:
         self._send(self.scheduler.step(self._drain))  # each frame sent as soon as it is encoded
 
     def _drain(self) -> None:
-        """Handle every frame received since the last tick (bounded per turn).
+        """Handle the frames received since the last wake-up, at most
+        ``daemon.max_frames_per_wakeup`` of them, the newest (see tiltcan.live.load).
 
         Frames carry kernel receive timestamps, so handling them at the tick instead
         of on arrival changes nothing for the estimators and saves a wake-up per frame.
         """
-        poll, timebase, handle = self.bus.poll, self.timebase, self._handle
-        timebase.update()
-        for n in range(MAX_FRAMES_PER_TURN):
-            msg = poll()
-            if msg is None:
-                return
-            if n & 31 == 31:
-                timebase.update()  # a long drain: keep 'now' current for the time base
+        now = self.scheduler.now
+        self.timebase.set_now(now)
+        budget = self.settings.daemon.max_frames_per_wakeup
+        got = self.bus.drain(budget, max(1, budget // max(1, len(self.input_ids))), READ_BATCHES * budget)
+        load = self.load
+        if got.shed:
+            load.note_shed(got.shed, now)
+            self.pipeline.note_shed(got.shed, got.shed_ids)
+            self.counters.drain_limited += 1
+        self.pipeline.shedding = load.shedding(now)
+        handle = self._handle
+        for msg in got.frames:
             try:
                 handle(msg)
             except Exception as exc:  # one bad frame must not cost the turn; logged and counted
                 self._unexpected(exc, "handling a frame")
-        self.counters.drain_limited += 1
+        load.frames_in += got.read
 
     def _handle(self, msg: can.Message) -> None:
         c = self.counters
@@ -222,9 +230,15 @@ class Daemon:
         if now >= self._next_status:
             self._next_status = now + self.settings.daemon.status_interval_s
             self.counters.roll(now)
+            fig = self.load.roll(now)
+            self.pipeline.live_load = (fig.frames_in_per_s, fig.cpu_pct, fig.late_p99_ms)
+            self.timebase.update()  # the wall - monotonic offset, once per interval
             self._log_rejections()
+            line = status_line(self)
+            if self.ready.is_set():
+                log.info("status: %s", line)
             if n.enabled:
-                n.status(status_line(self))
+                n.status(line)
             self.scheduler.take_stats()
 
     def _log_rejections(self) -> None:

@@ -52,6 +52,8 @@ class Scheduler:
         self.late_s = late_s
         self.drain_s = drain_s  # also drain this long before a deadline (0: at deadlines only)
         self.started = False
+        self.now = -math.inf  # this wake-up's clock read (the drain and the tick use it)
+        self.late: list[float] | None = None  # each tick's lateness is appended here when set
         self.total_ticks = 0
         self.total_overruns = 0
         self._stats = TickStats()
@@ -74,6 +76,8 @@ class Scheduler:
         self.total_ticks += 1
         stats = self._stats
         stats.ticks += 1
+        if self.late is not None:
+            self.late.append(late)
         if late > stats.max_late_s:
             stats.max_late_s = late
         if late > self.late_s:
@@ -92,16 +96,26 @@ class Scheduler:
         before the deadline, so the frames left to handle at the deadline (which
         delay the tick) are those of about ``drain_s`` only: ticks start on time
         whatever the gap since the last one, for one extra wake-up per long wait.
+
+        The clock is read once per wake-up (``self.now``): the pre-drain decision uses
+        the last wake-up's reading, which is never later than the true time.
         """
         clock = self.clock
         deadline = self.next_deadline()
-        if drain is not None and self.drain_s > 0 and deadline - clock.monotonic() > 2 * self.drain_s:
+        if not self.started:
+            self.now = clock.monotonic()
+        now = self.now
+        if drain is not None and self.drain_s > 0 and deadline - now > 2 * self.drain_s:
             clock.sleep_until(deadline - self.drain_s)
+            self.now = clock.monotonic()
             drain()
-        clock.sleep_until(deadline)
+        if self.now < deadline:
+            clock.sleep_until(deadline)
+            self.now = clock.monotonic()
+        # one clock read per wake-up: the drain and the tick share it
         if drain is not None:
             drain()
-        out = self.poll(clock.monotonic())
+        out = self.poll(self.now)
         return out if out is not None else ()
 
     def take_stats(self) -> TickStats:

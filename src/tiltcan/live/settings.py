@@ -11,6 +11,12 @@ LOG_LEVELS = ("debug", "info", "warning", "error")
 class BusSettings:
     interface: str = setting("socketcan", doc="python-can interface name (socketcan, virtual, ...)")
     channel: str = setting("can0", doc="CAN channel (interface name for socketcan)")
+    rcvbuf_bytes: int = setting(
+        131072, unit="bytes", min=0, max=1000000,
+        doc="SocketCAN receive buffer (SO_RCVBUF; the kernel doubles it, capped by net.core.rmem_max): ~340 "
+            "frames, 0.2 s at 1,500 frames/s, rides out any stall of the loop, yet under a flood holds "
+            "only a few wake-ups' worth, so what is read is fresh and bounded; 0 = the kernel's default",
+    )
 
 
 @dataclass(frozen=True)
@@ -30,7 +36,17 @@ class DaemonSettings:
         doc="also read the received frames this long before each output deadline, so the tick waits only for "
             "the last ones: half the output jitter for one more (short) wake-up per tick (0 = off)",
     )
-    status_interval_s: float = setting(1.0, unit="s", min=0.1, max=3600.0, doc="how often STATUS= (sd_notify) is updated")
+    status_interval_s: float = setting(
+        1.0, unit="s", min=0.1, max=3600.0,
+        doc="how often the status line (frames in/s, shed, CPU %, p99 tick lateness) is logged and sent as STATUS= (sd_notify)",
+    )
+    max_frames_per_wakeup: int = setting(
+        96, min=4, max=100000,
+        doc="input frames handled per wake-up at most, and at most this over the number of input IDs of any one "
+            "ID; older ones are shed (DiagFramesShed, TiltStatus DEGRADED): 6 ticks' worth of the 1,500 "
+            "frames/s of three 500 Hz sensors (24 per ID: 5 ticks of one), so only a flood sheds, and the "
+            "tick's work stays bounded under one",
+    )
     error_log_interval_s: float = setting(
         10.0, unit="s", min=0.0, max=3600.0,
         doc="unexpected errors in the loop are logged at most once per this interval per kind (all are counted)",

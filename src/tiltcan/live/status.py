@@ -57,12 +57,13 @@ def status_name(status: Any) -> str:
 
 
 def status_line(daemon: Any) -> str:
-    """E.g. ``OK, rx 3000/s, tx 250/s, bus up, overruns 0, e2e_errors 0``."""
+    """E.g. ``OK, in 1500/s, shed 0 (0 total), cpu 9.5%, p99 late 0.42 ms, tx 310/s, bus up, overruns 0``."""
     c: LiveCounters = daemon.counters
     name = status_name(getattr(daemon.pipeline, "status", None))
     bus = "up" if daemon.bus.up and daemon.bus.down_since is None else f"down ({daemon.bus.last_fault})"
-    parts = [name, f"rx {c.rx_rate:.0f}/s", f"tx {c.tx_rate:.0f}/s", f"bus {bus}",
-             f"overruns {daemon.scheduler.total_overruns}"]
+    load = getattr(daemon, "load", None)
+    parts = [name, load.figures.text() if load is not None else f"rx {c.rx_rate:.0f}/s",
+             f"tx {c.tx_rate:.0f}/s", f"bus {bus}", f"overruns {daemon.scheduler.total_overruns}"]
     if c.tx_dropped:
         parts.append(f"tx dropped {c.tx_dropped}")
     if c.error_frames:

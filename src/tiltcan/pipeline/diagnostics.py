@@ -17,6 +17,7 @@ class Counters:
     tx_dropped: int = 0         # outputs dropped by a full transmit queue
     loop_overruns: int = 0      # late fixed-rate ticks
     frames_out: int = 0         # output frames produced
+    frames_shed: int = 0        # input frames the live loop had no budget for (oldest first), or the kernel dropped
 
     def as_dict(self) -> dict[str, int]:
         return asdict(self)

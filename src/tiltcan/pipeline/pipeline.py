@@ -10,7 +10,7 @@ fixed-rate scheduler, ``tiltcan demo`` with a simulation; all three share this c
 from __future__ import annotations
 
 import math
-from typing import Callable, Iterator
+from typing import Callable, Iterable, Iterator
 
 import can
 
@@ -80,6 +80,10 @@ class Pipeline:
         self._missing_now: frozenset[str] = frozenset(INPUT_MESSAGE)
         self._primary_now = math.nan
         self.last_pot = math.nan  # the rig's reference tilt, deg (not an estimator input)
+        # Set by the live loop (tiltcan.live.load): shedding input makes OK DEGRADED; its
+        # load figures (frames/s, CPU %, p99 tick lateness ms) go out in TiltDiagC.
+        self.shedding = False
+        self.live_load: tuple[float, float, float] = (math.nan, math.nan, math.nan)
 
     # -- configuration -----------------------------------------------------------
 
@@ -182,6 +186,15 @@ class Pipeline:
     def note_tx_dropped(self, frames: int = 1) -> None:
         self.counters.tx_dropped += frames
 
+    def note_shed(self, frames: int, can_ids: Iterable[int] = ()) -> None:
+        """``frames`` input frames were shed; the alive counters of ``can_ids`` restart,
+        so the gap the live loop made is counted once, as shed, not again as lost."""
+        self.counters.frames_shed += frames
+        for can_id in can_ids:
+            route = self._routes.get(can_id)
+            if route is not None:
+                route[1].counter.reset()
+
     # -- outputs -----------------------------------------------------------------
 
     def start(self, t0: float) -> None:
@@ -232,7 +245,7 @@ class Pipeline:
                 return
         if self._needed & self._missing_now or not math.isfinite(primary):
             self.status = TILT_STATUS["INVALID"]
-        elif self._optional & self._missing_now:
+        elif self._optional & self._missing_now or self.shedding:
             self.status = TILT_STATUS["DEGRADED"]
         else:
             self.status = TILT_STATUS["OK"]
@@ -282,6 +295,11 @@ class Pipeline:
             "DiagInvalidFrames": saturate(c.invalid_frames, _BITS16),
             "DiagBusErrors": saturate(c.bus_errors, _BITS8),
             "DiagTxDropped": saturate(c.tx_dropped, _BITS8),
+            "DiagShedding": int(self.shedding),
+            "DiagFramesShed": saturate(c.frames_shed, _BITS16),
+            "DiagFramesInRate": self.live_load[0],
+            "DiagCpuLoad": self.live_load[1],
+            "DiagTickLateP99": self.live_load[2],
         }
 
     @staticmethod

@@ -1,0 +1,219 @@
+"""SocketCAN without a system call per frame: batch receive, plain send, absolute sleep.
+
+python-can's ``SocketcanBus.recv`` costs five system calls per frame in the UML
+guest (``pselect6``, ``recvmsg`` and the ``clock_gettime`` reads of its timeout
+bookkeeping; docs/benchmarks.md has the counts), and its ``send`` a ``pselect6`` and
+two clock reads besides the ``sendto``. This module works on the CAN_RAW socket that
+python-can opened (``bus.socket``), so opening, filters and the rest stay python-can's:
+
+* :class:`BatchReceiver` reads every pending frame with ``recvmmsg(2)`` (up to
+  ``batch`` per call, non-blocking): one call per wake-up while fewer frames than that
+  are queued, since a short batch means the queue is empty. Each frame keeps the
+  kernel's receive timestamp (``SO_TIMESTAMPNS`` ancillary data, which python-can
+  turns on) and the socket's drop counter (``SO_RXQ_OVFL``: frames the kernel threw
+  away because the receive buffer was full).
+* :func:`send_frame` is one ``send(MSG_DONTWAIT)``.
+* :func:`sleep_until_monotonic` is one ``clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME)``
+  (``time.sleep`` reads the clock first, and the caller read it to compute the delay).
+
+glibc is reached through :mod:`ctypes`; where it is missing :func:`available` says so
+and the caller keeps python-can's own calls.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import ctypes.util
+import errno
+import os
+import socket
+import struct
+from typing import Callable
+
+SO_TIMESTAMPNS = 35  # asm-generic/socket.h
+SO_RXQ_OVFL = 40
+CLOCK_MONOTONIC = 1
+TIMER_ABSTIME = 1
+MSG_DONTWAIT = socket.MSG_DONTWAIT
+CANFD_MTU = 72
+CAN_MTU = 16
+CAN_EFF_FLAG = 0x80000000
+CAN_RTR_FLAG = 0x40000000
+CAN_ERR_FLAG = 0x20000000
+CAN_EFF_MASK = 0x1FFFFFFF
+CONTROL_BYTES = 64  # CMSG_SPACE(timespec) + CMSG_SPACE(u32) = 32 + 24, rounded up
+
+_FRAME_HEAD = struct.Struct("=IB")  # can_id, len (linux/can.h struct can_frame / canfd_frame)
+_CAN_FRAME = struct.Struct("=IB3x8s")
+_CMSG_HEAD = struct.Struct("=Qii")  # cmsg_len (size_t), cmsg_level, cmsg_type
+_TIMESPEC = struct.Struct("=qq")
+_U32 = struct.Struct("=I")
+_ID_STRIDE = CANFD_MTU // 4  # can_id of slot i at u32 index i * 18
+
+
+class _IoVec(ctypes.Structure):
+    _fields_ = [("iov_base", ctypes.c_void_p), ("iov_len", ctypes.c_size_t)]
+
+
+class _MsgHdr(ctypes.Structure):
+    _fields_ = [
+        ("msg_name", ctypes.c_void_p),
+        ("msg_namelen", ctypes.c_uint32),
+        ("msg_iov", ctypes.POINTER(_IoVec)),
+        ("msg_iovlen", ctypes.c_size_t),
+        ("msg_control", ctypes.c_void_p),
+        ("msg_controllen", ctypes.c_size_t),
+        ("msg_flags", ctypes.c_int),
+    ]
+
+
+class _MMsgHdr(ctypes.Structure):
+    _fields_ = [("msg_hdr", _MsgHdr), ("msg_len", ctypes.c_uint)]
+
+
+class _TimeSpec(ctypes.Structure):
+    _fields_ = [("tv_sec", ctypes.c_long), ("tv_nsec", ctypes.c_long)]
+
+
+def _libc() -> ctypes.CDLL | None:
+    try:
+        lib = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
+        lib.recvmmsg  # noqa: B018 - probe the symbols once
+        lib.clock_nanosleep  # noqa: B018
+    except (OSError, AttributeError):
+        return None
+    return lib
+
+
+_LIBC = _libc()
+
+
+def available() -> bool:
+    """True where glibc's recvmmsg and clock_nanosleep can be called."""
+    return _LIBC is not None
+
+
+# A received frame: (kernel timestamp in the wall-clock base, can_id with flags, data).
+RawFrame = tuple[float, int, bytes]
+
+
+class BatchReceiver:
+    """``recvmmsg`` on one CAN_RAW socket into buffers allocated once.
+
+    ``drops`` is the kernel's count of frames dropped on this socket (SO_RXQ_OVFL),
+    as of the last frame received.
+    """
+
+    def __init__(self, sock: socket.socket, batch: int = 64) -> None:
+        if _LIBC is None:
+            raise OSError(errno.ENOSYS, "recvmmsg not available through ctypes")
+        self.sock = sock
+        self.fd = sock.fileno()
+        self.batch = batch
+        sock.setsockopt(socket.SOL_SOCKET, SO_TIMESTAMPNS, 1)
+        try:
+            sock.setsockopt(socket.SOL_SOCKET, SO_RXQ_OVFL, 1)
+        except OSError:
+            pass  # then drops stay 0 (the kernel drops silently)
+        self.drops = 0
+        self._frames = ctypes.create_string_buffer(CANFD_MTU * batch)
+        self._control = ctypes.create_string_buffer(CONTROL_BYTES * batch)
+        self._iov = (_IoVec * batch)()
+        self._msgs = (_MMsgHdr * batch)()
+        base_f = ctypes.addressof(self._frames)
+        base_c = ctypes.addressof(self._control)
+        for i in range(batch):
+            self._iov[i].iov_base = base_f + i * CANFD_MTU
+            self._iov[i].iov_len = CANFD_MTU
+            hdr = self._msgs[i].msg_hdr
+            hdr.msg_iov = ctypes.pointer(self._iov[i])
+            hdr.msg_iovlen = 1
+            hdr.msg_control = base_c + i * CONTROL_BYTES
+        self._fview = memoryview(self._frames).cast("B")
+        self._ids = self._fview.cast("I")
+        self._cview = memoryview(self._control).cast("B")
+        self._recvmmsg: Callable[..., int] = _LIBC.recvmmsg
+        self._recvmmsg.restype = ctypes.c_int
+        # msg_controllen (in) and msg_len (out) of slot i, through flat views of the array:
+        # ctypes attribute access costs a microsecond per field and frame
+        size = ctypes.sizeof(_MMsgHdr)
+        self._clen = memoryview(self._msgs).cast("B").cast("Q")
+        self._clen_at = [(i * size + _MsgHdr.msg_controllen.offset) // 8 for i in range(batch)]
+        for k in self._clen_at:
+            self._clen[k] = CONTROL_BYTES
+        self._used = 0
+
+    def receive(self) -> int:
+        """Read the frames pending (at most ``batch``) into the buffers; returns how many.
+
+        Never blocks. Fewer than ``batch`` means the queue was empty when the call
+        returned. Raises :class:`OSError` (ENETDOWN, ENODEV, ...) for a faulty link.
+        Slots ``0 .. n-1`` then hold the frames, oldest first, until the next call.
+        """
+        clen, clen_at = self._clen, self._clen_at
+        for i in range(self._used):  # the kernel wrote the used length into these
+            clen[clen_at[i]] = CONTROL_BYTES
+        n = self._recvmmsg(self.fd, self._msgs, self.batch, MSG_DONTWAIT, None)
+        if n < 0:
+            self._used = 0
+            code = ctypes.get_errno()
+            if code in (errno.EAGAIN, errno.EWOULDBLOCK, errno.EINTR):
+                return 0
+            raise OSError(code, os.strerror(code))
+        self._used = n
+        if n:
+            self._control_of(n - 1)  # the drop counter, as of the newest frame
+        return n
+
+    def ids(self, n: int) -> list[int]:
+        """The raw can_id (flags included) of slots ``0 .. n-1``, in one C-level slice."""
+        return self._ids[0:n * _ID_STRIDE:_ID_STRIDE].tolist()
+
+    def frame(self, i: int) -> RawFrame:
+        """Slot ``i``: (kernel timestamp, raw can_id, data)."""
+        fo = i * CANFD_MTU
+        can_id, length = _FRAME_HEAD.unpack_from(self._fview, fo)
+        return self._control_of(i), can_id, bytes(self._fview[fo + 8:fo + 8 + min(length, 64)])
+
+    def _control_of(self, i: int) -> float:
+        """Slot ``i``'s ancillary data: returns its timestamp, updates ``drops``."""
+        cview, stamp = self._cview, 0.0
+        co = i * CONTROL_BYTES
+        end = co + min(self._clen[self._clen_at[i]], CONTROL_BYTES)
+        while co + 16 <= end:
+            clen, level, ctype = _CMSG_HEAD.unpack_from(cview, co)
+            if level == socket.SOL_SOCKET:
+                if ctype == SO_TIMESTAMPNS:
+                    sec, nsec = _TIMESPEC.unpack_from(cview, co + 16)
+                    stamp = sec + nsec * 1e-9
+                elif ctype == SO_RXQ_OVFL:
+                    self.drops = _U32.unpack_from(cview, co + 16)[0]
+            if clen < 16:
+                break
+            co += (clen + 7) & ~7
+        return stamp
+
+
+def send_frame(sock: socket.socket, can_id: int, data: bytes, extended: bool = False) -> None:
+    """One classic CAN frame, never blocking (OSError ENOBUFS/EAGAIN when the queue is full)."""
+    if extended:
+        can_id = (can_id & CAN_EFF_MASK) | CAN_EFF_FLAG
+    sock.send(_CAN_FRAME.pack(can_id, len(data), data), MSG_DONTWAIT)
+
+
+_ts = _TimeSpec()
+
+
+def sleep_until_monotonic(deadline: float) -> None:
+    """Block until CLOCK_MONOTONIC reaches ``deadline`` (one system call; at once if past).
+
+    A signal interrupts the sleep (EINTR) and returns early, so the loop can handle it.
+    """
+    if _LIBC is None:  # pragma: no cover - glibc everywhere we run
+        raise OSError(errno.ENOSYS, "clock_nanosleep not available")
+    if deadline != deadline or deadline <= 0:
+        return
+    sec = int(deadline)
+    _ts.tv_sec = sec
+    _ts.tv_nsec = min(999_999_999, int((deadline - sec) * 1e9))
+    _LIBC.clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, ctypes.byref(_ts), None)
