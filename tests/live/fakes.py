@@ -179,11 +179,20 @@ class FakePipeline:
         self.reloaded: list = []
         self.tick_raises: BaseException | None = None
         self.feed_raises: BaseException | None = None
+        self.shed = 0
+        self.shed_ids: set[int] = set()
+        self.shedding = False
+        self.shedding_seen: list[tuple[float, bool]] = []  # (time fed, shedding then)
+
+    def note_shed(self, frames: int, can_ids=()) -> None:
+        self.shed += frames
+        self.shed_ids |= set(can_ids)
 
     def feed(self, msg: can.Message) -> None:
         if self.feed_raises is not None:
             raise self.feed_raises
         self.fed.append(msg)
+        self.shedding_seen.append((msg.timestamp, self.shedding))
         self._start(msg.timestamp)
 
     def _start(self, t: float) -> None:
