@@ -59,6 +59,7 @@ def service(systemd_guest):
         rec
         frames_of 200 500 20  # 5 s of TiltEstimate: a median the guest's jitter cannot move by 1 %
         rec_stop
+        systemctl status {UNIT} --no-pager --lines=0 > "$JOB/systemctl_status.txt" 2>&1 || true
 
         # watchdog: a stalled main process is killed and restarted
         mark stop_signal
@@ -143,3 +144,19 @@ def test_security_score_at_most_2(service):
     m = re.search(r"Overall exposure level for \S+: (\d+\.\d+)", text)
     assert m, text[-2000:]
     assert float(m.group(1)) <= 2.0, m.group(0)
+
+
+STATUS_LINE = re.compile(r"(OK|DEGRADED|INVALID|INIT), in \d+/s, shed \d+ \(\d+ total\), "
+                         r"cpu \d+\.\d%, p99 late \d+\.\d\d ms, tx \d+/s, bus up")
+
+
+def test_systemctl_status_shows_the_live_status_line(service):
+    """Issue 11: `systemctl status` shows the loop's figures (sd_notify STATUS=), and the
+    journal has the same line once per daemon.status_interval_s (1 s by default)."""
+    text = service.text("systemctl_status.txt")
+    status = [ln for ln in text.splitlines() if ln.strip().startswith("Status:")]
+    assert status and STATUS_LINE.search(status[0]), text
+    journal = service.text("journal.txt")
+    lines = [ln for ln in journal.splitlines() if "status: " in ln and STATUS_LINE.search(ln)]
+    ev = _events(service)
+    assert len(lines) >= int(ev["stop_signal"] - ev["started"]) - 1, journal[-3000:]

@@ -12,10 +12,11 @@ class BusSettings:
     interface: str = setting("socketcan", doc="python-can interface name (socketcan, virtual, ...)")
     channel: str = setting("can0", doc="CAN channel (interface name for socketcan)")
     rcvbuf_bytes: int = setting(
-        131072, unit="bytes", min=0, max=1000000,
-        doc="SocketCAN receive buffer (SO_RCVBUF; the kernel doubles it, capped by net.core.rmem_max): ~340 "
-            "frames, 0.2 s at 1,500 frames/s, rides out any stall of the loop, yet under a flood holds "
-            "only a few wake-ups' worth, so what is read is fresh and bounded; 0 = the kernel's default",
+        212992, unit="bytes", min=0, max=1000000,
+        doc="SocketCAN receive buffer (SO_RCVBUF). The kernel doubles it and caps it at net.core.rmem_max "
+            "(212992 by default; more needs that sysctl raised, as root): ~500 frames queued, 50 ms of a flood "
+            "at a classic bus's full speed or 0.3 s of three 500 Hz sensors, so a late tick loses nothing, "
+            "while a flood's excess is dropped by the kernel (counted in DiagFramesShed); 0 = the kernel's default",
     )
 
 

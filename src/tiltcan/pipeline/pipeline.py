@@ -10,6 +10,7 @@ fixed-rate scheduler, ``tiltcan demo`` with a simulation; all three share this c
 from __future__ import annotations
 
 import math
+import re
 from typing import Callable, Iterable, Iterator
 
 import can
@@ -47,6 +48,7 @@ _USED_INPUTS = frozenset({"pendulum", "gyro", "accel"})  # pot is a reference on
 _BITS16 = 16
 _BITS8 = 8
 _isfinite = math.isfinite
+_VALUE = re.compile(r"=\S+ ")  # "PotAngle=-1493.72 outside [-180, 180]" -> "PotAngle outside [-180, 180]"
 
 
 class Pipeline:
@@ -141,7 +143,8 @@ class Pipeline:
         try:
             decoded = self._decode(msg, True, e2e_on)  # shape, then E2E, then values
         except FrameError as exc:
-            self._reject("invalid_frames", f"{name}: {exc.reason.split(':')[0]}")
+            # the kind of fault, not its value: a garbage flood must not grow ``reasons`` without bound
+            self._reject("invalid_frames", f"{name}: {_VALUE.sub(' ', exc.reason.split(':')[0])}")
             return
         if e2e_on:
             if decoded.crc_ok is False:
