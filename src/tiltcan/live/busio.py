@@ -14,7 +14,6 @@ import errno
 import logging
 import math
 import socket
-from dataclasses import dataclass, field
 from typing import Callable, Iterable
 
 import can
@@ -106,17 +105,20 @@ class SendResult(enum.Enum):
     DOWN = "down"        # no bus at the moment
 
 
-@dataclass
 class Drained:
     """One wake-up's input: the frames to handle (oldest first) and what was shed."""
 
-    frames: list[can.Message]
-    read: int = 0        # frames taken off the socket
-    shed: int = 0        # read but not handled (over budget), plus kernel drops
-    shed_ids: set[int] = field(default_factory=set)
+    __slots__ = ("frames", "read", "shed", "shed_ids")
+
+    def __init__(self, frames: list[can.Message], read: int = 0) -> None:
+        self.frames = frames
+        self.read = read      # frames taken off the socket
+        self.shed = 0         # read but not handled (over budget), plus kernel drops
+        self.shed_ids: set[int] = _NO_IDS  # IDs of the shed frames (a new set when there are any)
 
 
 _EMPTY: list[can.Message] = []
+_NO_IDS: set[int] = set()  # shared and never written: a drain without frames sheds nothing
 
 
 class BusManager:
@@ -227,7 +229,8 @@ class BusManager:
         return out
 
     def _drain_raw(self, raw: rawcan.BatchReceiver, budget: int, per_id: int, max_read: int) -> Drained:
-        out = Drained([])
+        out = Drained([], 0)
+        out.shed_ids = set()
         kept: list[rawcan.RawFrame] = []
         while out.read < max_read:
             n = raw.receive()

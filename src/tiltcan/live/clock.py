@@ -30,9 +30,12 @@ class Clock(Protocol):
 class SystemClock:
     """The real clocks: ``time.monotonic`` and ``time.time``.
 
-    ``sleep_until`` is one ``clock_nanosleep(TIMER_ABSTIME)`` where glibc is reachable
-    (:mod:`tiltcan.live.rawcan`): no clock read to turn the deadline into a delay, and
-    none inside ``time.sleep`` (each is a real system call in the UML guest).
+    ``sleep_until`` is ``time.sleep``: a ``clock_gettime`` for the delay, one inside
+    ``time.sleep`` and its ``clock_nanosleep``. An absolute ``clock_nanosleep`` through
+    ctypes saves the two reads, but in-process (the virtual-bus tests, where a player
+    thread shares the GIL) the daemon then woke ahead of the frames due at its
+    deadline: 351-410 valid outputs instead of 434-447 in
+    tests/live/test_live_replay.py, three runs each; so not yet.
     """
 
     def monotonic(self) -> float:
@@ -42,21 +45,9 @@ class SystemClock:
         return time.time()
 
     def sleep_until(self, deadline: float) -> None:
-        if _ABS_SLEEP is not None:
-            _ABS_SLEEP(deadline)
-            return
         delay = deadline - time.monotonic()
         if delay > 0:
             time.sleep(delay)
-
-
-def _abs_sleep():  # type: ignore[no-untyped-def]
-    from tiltcan.live import rawcan
-
-    return rawcan.sleep_until_monotonic if rawcan.available() else None
-
-
-_ABS_SLEEP = _abs_sleep()
 
 
 OFFSET_NOISE_S = 0.0005  # read jitter tolerated before the wall - monotonic offset moves

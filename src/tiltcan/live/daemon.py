@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 import gc
+import math
 import logging
 import signal
 import threading
@@ -32,6 +33,8 @@ from tiltcan.live.status import LiveCounters, status_line, status_name
 log = logging.getLogger(__name__)
 
 ERROR_PAUSE_S = 0.005  # after an unexpected error, so a failing turn cannot spin
+CATCH_UP = 4.0  # a late wake-up's budget grows with the time since the last one, to this many budgets
+TICK_S = 0.010  # the budget is per this much time (TiltEstimate's cycle)
 READ_BATCHES = 8  # a wake-up reads at most this many budgets' worth of frames (the rest stay queued)
 
 
@@ -73,6 +76,7 @@ class Daemon:
         self.scheduler = Scheduler(pipeline, self.clock, d.overrun_ms / 1000.0, d.pre_drain_ms / 1000.0)
         self.counters = LiveCounters()
         self.load = LoadMeter()
+        self._last_drain = -math.inf
         self.scheduler.late = self.load.late
         self._limiter = RateLimiter(d.error_log_interval_s, self.clock.monotonic)
         self._stop = threading.Event()
@@ -163,14 +167,18 @@ class Daemon:
 
     def _drain(self) -> None:
         """Handle the frames received since the last wake-up, at most
-        ``daemon.max_frames_per_wakeup`` of them, the newest (see tiltcan.live.load).
+        ``daemon.max_frames_per_wakeup`` of them (up to 4x that after a wake-up late by
+        40 ms), the newest, fairly per ID; the rest are shed (see tiltcan.live.load).
 
         Frames carry kernel receive timestamps, so handling them at the tick instead
         of on arrival changes nothing for the estimators and saves a wake-up per frame.
         """
         now = self.scheduler.now
         self.timebase.set_now(now)
-        budget = self.settings.daemon.max_frames_per_wakeup
+        # a wake-up that comes late (the host stalled us) may catch up on up to CATCH_UP x
+        # the budget: frames of a stall are not a flood; work per wake-up stays bounded
+        since, self._last_drain = now - self._last_drain, now
+        budget = int(self.settings.daemon.max_frames_per_wakeup * min(CATCH_UP, max(1.0, since / TICK_S)))
         got = self.bus.drain(budget, max(1, budget // max(1, len(self.input_ids))), READ_BATCHES * budget)
         load = self.load
         if got.shed:
@@ -178,6 +186,9 @@ class Daemon:
             self.pipeline.note_shed(got.shed, got.shed_ids)
             self.counters.drain_limited += 1
         self.pipeline.shedding = load.shedding(now)
+        # a flood: read every 2 ms until the next tick, or the socket buffer overflows and the
+        # kernel drops frames of every ID alike (a 53,000 frames/s vcan flood fills it in 10 ms)
+        self.scheduler.busy = got.read > budget or got.shed > 0
         handle = self._handle
         for msg in got.frames:
             try:

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections import Counter
 from dataclasses import dataclass
 from typing import Callable, Sequence
 
@@ -25,8 +26,8 @@ def keep_newest(ids: Sequence[int], budget: int, per_id: int) -> list[int] | Non
     """Indices (ascending) of the frames to handle among ``ids`` (oldest first), or None
     for all of them: the newest ``per_id`` of each ID, at most ``budget`` in all."""
     n = len(ids)
-    if n <= per_id:
-        return None
+    if n <= per_id or (n <= budget and max(Counter(ids).values()) <= per_id):
+        return None  # the common case, settled in C
     counts: dict[int, int] = {}
     kept: list[int] = []
     get = counts.get

@@ -13,9 +13,6 @@ python-can opened (``bus.socket``), so opening, filters and the rest stay python
   turns on) and the socket's drop counter (``SO_RXQ_OVFL``: frames the kernel threw
   away because the receive buffer was full).
 * :func:`send_frame` is one ``send(MSG_DONTWAIT)``.
-* :func:`sleep_until_monotonic` is one ``clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME)``
-  (``time.sleep`` reads the clock first, and the caller read it to compute the delay).
-
 glibc is reached through :mod:`ctypes`; where it is missing :func:`available` says so
 and the caller keeps python-can's own calls.
 """
@@ -32,8 +29,6 @@ from typing import Callable
 
 SO_TIMESTAMPNS = 35  # asm-generic/socket.h
 SO_RXQ_OVFL = 40
-CLOCK_MONOTONIC = 1
-TIMER_ABSTIME = 1
 MSG_DONTWAIT = socket.MSG_DONTWAIT
 CANFD_MTU = 72
 CAN_MTU = 16
@@ -71,15 +66,10 @@ class _MMsgHdr(ctypes.Structure):
     _fields_ = [("msg_hdr", _MsgHdr), ("msg_len", ctypes.c_uint)]
 
 
-class _TimeSpec(ctypes.Structure):
-    _fields_ = [("tv_sec", ctypes.c_long), ("tv_nsec", ctypes.c_long)]
-
-
 def _libc() -> ctypes.CDLL | None:
     try:
         lib = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
-        lib.recvmmsg  # noqa: B018 - probe the symbols once
-        lib.clock_nanosleep  # noqa: B018
+        lib.recvmmsg  # noqa: B018 - probe the symbol once
     except (OSError, AttributeError):
         return None
     return lib
@@ -89,7 +79,7 @@ _LIBC = _libc()
 
 
 def available() -> bool:
-    """True where glibc's recvmmsg and clock_nanosleep can be called."""
+    """True where glibc's recvmmsg can be called."""
     return _LIBC is not None
 
 
@@ -199,21 +189,3 @@ def send_frame(sock: socket.socket, can_id: int, data: bytes, extended: bool = F
     if extended:
         can_id = (can_id & CAN_EFF_MASK) | CAN_EFF_FLAG
     sock.send(_CAN_FRAME.pack(can_id, len(data), data), MSG_DONTWAIT)
-
-
-_ts = _TimeSpec()
-
-
-def sleep_until_monotonic(deadline: float) -> None:
-    """Block until CLOCK_MONOTONIC reaches ``deadline`` (one system call; at once if past).
-
-    A signal interrupts the sleep (EINTR) and returns early, so the loop can handle it.
-    """
-    if _LIBC is None:  # pragma: no cover - glibc everywhere we run
-        raise OSError(errno.ENOSYS, "clock_nanosleep not available")
-    if deadline != deadline or deadline <= 0:
-        return
-    sec = int(deadline)
-    _ts.tv_sec = sec
-    _ts.tv_nsec = min(999_999_999, int((deadline - sec) * 1e9))
-    _LIBC.clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, ctypes.byref(_ts), None)

@@ -54,6 +54,10 @@ class Scheduler:
         self.started = False
         self.now = -math.inf  # this wake-up's clock read (the drain and the tick use it)
         self.late: list[float] | None = None  # each tick's lateness is appended here when set
+        # Set by the drain when the input floods: then also drain every busy_s before the
+        # pre-drain, so the kernel's receive buffer never fills between two reads.
+        self.busy = False
+        self.busy_s = 0.002
         self.total_ticks = 0
         self.total_overruns = 0
         self._stats = TickStats()
@@ -104,11 +108,15 @@ class Scheduler:
         deadline = self.next_deadline()
         if not self.started:
             self.now = clock.monotonic()
-        now = self.now
-        if drain is not None and self.drain_s > 0 and deadline - now > 2 * self.drain_s:
-            clock.sleep_until(deadline - self.drain_s)
-            self.now = clock.monotonic()
-            drain()
+        if drain is not None and self.drain_s > 0 and deadline - self.now > 2 * self.drain_s:
+            target = deadline - self.drain_s
+            while True:  # one pre-drain; every ``busy_s`` on the way while the input floods
+                wake = min(target, self.now + self.busy_s) if self.busy else target
+                clock.sleep_until(wake)
+                self.now = clock.monotonic()
+                drain()
+                if wake >= target or self.now >= target:
+                    break
         if self.now < deadline:
             clock.sleep_until(deadline)
             self.now = clock.monotonic()
