@@ -225,3 +225,23 @@ def test_shedding_is_degraded_counted_in_tilt_diag_c_and_not_counted_as_lost(sen
     assert diag[-1]["DiagFramesShed"] == 3 and p.counters.frames_lost == 0
     assert {v["DiagShedding"] for v in diag} == {0, 1}
     assert diag[-1]["DiagFramesInRate"] == 65535  # SNA: not live, no load figures
+
+
+def test_a_burst_of_frames_does_not_collapse_the_period_or_invent_lost_frames(sensors):
+    """After a stall a sender (or the receiving loop) catches up: 50 gyro frames 10 us apart.
+    The period (and with it the deadline) stays near 2 ms, the sensor is not reported
+    missing afterwards, and no frame is counted lost but for the 100 ms the counter gap
+    itself cannot tell from 3 laps of 15 (before: 15 more per frame after the burst)."""
+    p = Pipeline(load_settings())
+    frames = sensors.stream(0.0, 1.0, {"gyro": 500.0})
+    burst = sensors.stream(1.0, 1.1, {"gyro": 500.0})
+    for i, f in enumerate(burst):
+        f.timestamp = 1.1 + 1e-5 * i  # the 100 ms of frames arrive at once, at the end
+    after = sensors.stream(1.1, 2.0, {"gyro": 500.0})
+    for f in after:
+        f.timestamp += 0.001  # just after the burst, then every 2 ms again
+    list(run_frames(p, frames + burst + after))
+    gyro = p.inputs["gyro"]
+    assert 0.0015 < gyro.period < 0.0025, gyro.period
+    assert p.counters.frames_lost <= 45
+    assert not gyro.missing(after[-1].timestamp + 0.001, 0.0)

@@ -18,6 +18,13 @@ INPUT_MESSAGE = {
 DEADLINE_PERIODS = 3.0  # default deadline: 3 x the observed period
 _PERIOD_SMOOTHING = 0.05  # weight of a new interval in the period estimate
 _GAP_PERIODS = 10.0  # an interval this many periods long is an outage, not a period
+# Each interval moves the period estimate as if it were within [0.8, 1.25] periods: a burst
+# (a sender or a receiver catching up after a stall: 50 frames microseconds apart) would
+# otherwise pull the period to nearly 0, after which every normal interval looked like an
+# outage (more than 10 periods), so the estimate stayed there: a deadline of microseconds
+# (INVALID while the sensor streamed) and thousands of "lost" frames per second (seen in
+# the UML guest under load). A real change of rate is still followed, by up to 1.25 % per frame.
+_STEP_MIN, _STEP_MAX = 0.8, 1.25
 
 
 @dataclass
@@ -48,10 +55,12 @@ class InputState:
         """Record a frame received at ``t`` that passed every check."""
         if self.seen:
             dt = t - self.last_time
-            if math.isnan(self.period):
+            period = self.period
+            if math.isnan(period):
                 self.period = dt if dt > 0 else math.nan
-            elif 0 < dt < _GAP_PERIODS * self.period:
-                self.period += _PERIOD_SMOOTHING * (dt - self.period)
+            elif 0 <= dt < _GAP_PERIODS * period:
+                step = min(max(dt, _STEP_MIN * period), _STEP_MAX * period)
+                self.period = period + _PERIOD_SMOOTHING * (step - period)
         self.last_time = t
         self.frames += 1
 
