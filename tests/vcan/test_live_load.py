@@ -221,6 +221,20 @@ def _counter_gap_times(frames) -> list[float]:
     return out
 
 
+def _processed_bus_log(rec, tmp_path) -> tuple[np.ndarray, np.ndarray]:
+    """`tiltcan process` on the sensor frames as recorded on the bus: (time, TiltAngle) of
+    its OK TiltEstimate outputs."""
+    db = fr.database()
+    log = tmp_path / "bus.log"
+    fr.write_log(log, [f for f in rec if f.can_id in (0x100, 0x101, 0x102)])
+    out = tmp_path / "processed.log"
+    subprocess.run([str(TILTCAN), "process", str(log), "-o", str(out)], check=True, capture_output=True)
+    ref = [(f.t, db.decode_message(f.can_id, f.data, decode_choices=False)) for f in fr.read_log(out)
+           if f.can_id == EST]
+    ref = [(t, v["TiltAngle"]) for t, v in ref if v["TiltStatus"] == 0]
+    return np.array([t for t, _ in ref]), np.array([v for _, v in ref])
+
+
 def test_live_tilt_matches_tiltcan_process(load_run, tmp_path):
     """Live TiltAngle within 0.05 deg RMS of `tiltcan process` on the same log: the log of the
     sensor frames as they were on the bus (candump's recording, kernel timestamps), i.e.
@@ -232,17 +246,12 @@ def test_live_tilt_matches_tiltcan_process(load_run, tmp_path):
     db = fr.database()
     rms_all, counts, pooled = [], [], []
     quiet, floors = _quiet_runs(rec, ev)
+    # the whole recording's sensor frames from the daemon's start: the estimators carry their
+    # state (the Kalman's bias, ...) from one replay into the next, so the reference must too
+    ref_t, ref_v = _processed_bus_log(rec, tmp_path)
     for run in range(1, RUNS + 1):
         t0, t1 = ev[f"play{run}"], ev[f"played{run}"]
         inputs = [f for f in rec if f.can_id in (0x100, 0x101, 0x102) and t0 <= f.t <= t1]
-        log = tmp_path / f"bus{run}.log"
-        fr.write_log(log, inputs)
-        out = tmp_path / f"processed{run}.log"
-        subprocess.run([str(TILTCAN), "process", str(log), "-o", str(out)], check=True, capture_output=True)
-        ref = [(f.t, db.decode_message(f.can_id, f.data, decode_choices=False)) for f in fr.read_log(out)
-               if f.can_id == EST]
-        ref = [(t, v["TiltAngle"]) for t, v in ref if v["TiltStatus"] == 0]
-        ref_t, ref_v = np.array([t for t, _ in ref]), np.array([v for _, v in ref])
         diag = _decoded(rec, DIAG_C, t0 - 1.5, t1 + 0.3)
         diag_t = np.array([t for t, _ in diag])
         diag_shed = np.array([v["DiagFramesShed"] for _, v in diag])
@@ -312,7 +321,7 @@ def _sensors_fresh(rec, t: float, last: dict[int, list[float]], deadline: float 
     return True
 
 
-def test_overload_keeps_the_cycle_degrades_and_recovers(load_run):
+def test_overload_keeps_the_cycle_degrades_and_recovers(load_run, tmp_path):
     """A 3 s flood on an input ID: TiltEstimate keeps its period (p99 at most 15 ms, or the
     floor-relative bound when the guest is starved), the loop sheds (DiagShedding in most
     TiltDiagC frames of the flood), TiltStatus is never OK while it sheds and DEGRADED
@@ -348,8 +357,6 @@ def test_overload_keeps_the_cycle_degrades_and_recovers(load_run):
     after = [(t, v) for t, v in est if t > t1]
     ok_at = next((t for t, v in after if v["TiltStatus"] == 0), math.inf)
     shed = [v["DiagFramesShed"] for t, v in diag]
-    # the last 0.7 s of the sensors' log (the flood ends ~5 s in, the log at 10 s)
-    settled = [v for t, v in after if max(ok_at, ev["sensors_end"] - 0.7) <= t <= ev["sensors_end"] - 0.05]
     print(f"flood: TiltEstimate p99 {p99 * 1e3:.2f} ms (allowed {allowed * 1e3:.2f}) over {len(gaps)} periods; "
           f"statuses during {[(s, sum(1 for _, x in during if x == s)) for s in sorted({x for _, x in during})]}, "
           f"{len(fresh)} ticks with every sensor on the bus, {sum(1 for s in fresh if s == 1)} DEGRADED; "
@@ -362,11 +369,14 @@ def test_overload_keeps_the_cycle_degrades_and_recovers(load_run):
     assert ok_at - t1 <= 1.0, ok_at - t1
     assert shed[-1] > shed[0] + 1000, shed
     # the estimate re-converged: the static 5 deg tilt
-    angles = [v["TiltAngle"] for v in settled if v["TiltStatus"] == 0]
-    before = [v["TiltAngle"] for t, v in _decoded(rec, EST, t0 - 1.0, t0) if v["TiltStatus"] == 0]
-    print(f"TiltAngle (static 5 deg): median {statistics.median(before):.3f} deg in the second before the flood, "
-          f"{statistics.median(angles):.3f} in the log's last 0.7 s ({min(angles):.3f} .. {max(angles):.3f})")
-    # the estimate re-converged: no further from the tilt than before the flood (the Kalman
-    # is still settling from the sigmoid's 20 deg of the replays before), and within 0.5 deg
-    assert abs(statistics.median(angles) - 5.0) <= abs(statistics.median(before) - 5.0) + 0.05, angles[:5]
-    assert abs(statistics.median(angles) - 5.0) <= 0.5, angles[:5]
+    # the estimate re-converged: in the sensor log's last 0.7 s, live TiltAngle within 0.1 deg
+    # of `tiltcan process` on the sensor frames as they were on the bus, from the start (the
+    # reference saw every frame the loop shed; the Kalman is still settling from the 20 deg
+    # the sigmoid replays ended at, towards the static 5 deg)
+    ref_t, ref_v = _processed_bus_log(rec, tmp_path)
+    tail = [(t, v["TiltAngle"]) for t, v in after
+            if v["TiltStatus"] == 0 and max(ok_at, ev["sensors_end"] - 0.7) <= t <= ev["sensors_end"] - 0.05]
+    diff = [abs(a - float(np.interp(t, ref_t, ref_v))) for t, a in tail]
+    print(f"after the flood: live - process |diff| median {statistics.median(diff):.4f} deg, max "
+          f"{max(diff):.4f} over {len(diff)} OK outputs")
+    assert len(diff) >= 20 and statistics.median(diff) <= 0.1, diff[:5]

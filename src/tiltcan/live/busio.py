@@ -188,14 +188,14 @@ class BusManager:
         if want > 0:
             sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, want)
         self.rcvbuf = sock.getsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF)
-        self.raw, self._sock = rawcan.BatchReceiver(sock, RAW_BATCH), sock
+        self.raw, self._sock = rawcan.BatchReceiver(sock, rawcan.BATCH), sock
         self._drops0 = 0
 
     def drain(self, budget: int, per_id: int, max_read: int) -> Drained:
         """Every frame pending (up to ``max_read``), without blocking: the newest
         ``per_id`` of each ID, at most ``budget``, to handle; the rest shed (oldest first).
 
-        SocketCAN: one ``recvmmsg`` per ``RAW_BATCH`` frames, kernel timestamps from
+        SocketCAN: one ``recvmmsg`` per ``rawcan.BATCH`` frames, kernel timestamps from
         the ancillary data, frames built only for what is kept. Other interfaces:
         python-can's ``recv(0)`` until it returns None. A down bus is reopened when due.
         """
@@ -262,7 +262,7 @@ class BusManager:
             out.shed += drops
         if out.read and not self.healthy:
             self._mark_healthy()
-        out.frames = [_message(*f) for f in kept]
+        out.frames = [rawcan.message(*f) for f in kept]
         return out
 
     def set_input_ids(self, ids: Iterable[int]) -> None:
@@ -384,22 +384,6 @@ class BusManager:
 
     def close(self) -> None:
         self._shutdown()
-
-
-RAW_BATCH = 64  # frames per recvmmsg call
-
-
-def _message(stamp: float, can_id: int, data: bytes) -> can.Message:
-    return can.Message(
-        timestamp=stamp,
-        arbitration_id=can_id & rawcan.CAN_EFF_MASK,
-        is_extended_id=bool(can_id & rawcan.CAN_EFF_FLAG),
-        is_remote_frame=bool(can_id & rawcan.CAN_RTR_FLAG),
-        is_error_frame=bool(can_id & rawcan.CAN_ERR_FLAG),
-        dlc=len(data),
-        data=data,
-        check=False,
-    )
 
 
 def _reason(exc: BaseException) -> str:

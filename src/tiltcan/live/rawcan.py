@@ -27,6 +27,8 @@ import socket
 import struct
 from typing import Callable
 
+import can
+
 SO_TIMESTAMPNS = 35  # asm-generic/socket.h
 SO_RXQ_OVFL = 40
 MSG_DONTWAIT = socket.MSG_DONTWAIT
@@ -189,3 +191,20 @@ def send_frame(sock: socket.socket, can_id: int, data: bytes, extended: bool = F
     if extended:
         can_id = (can_id & CAN_EFF_MASK) | CAN_EFF_FLAG
     sock.send(_CAN_FRAME.pack(can_id, len(data), data), MSG_DONTWAIT)
+
+
+BATCH = 64  # frames per recvmmsg call
+
+
+def message(stamp: float, can_id: int, data: bytes) -> can.Message:
+    """A received frame as python-can's Message (what the pipeline takes)."""
+    return can.Message(
+        timestamp=stamp,
+        arbitration_id=can_id & CAN_EFF_MASK,
+        is_extended_id=bool(can_id & CAN_EFF_FLAG),
+        is_remote_frame=bool(can_id & CAN_RTR_FLAG),
+        is_error_frame=bool(can_id & CAN_ERR_FLAG),
+        dlc=len(data),
+        data=data,
+        check=False,
+    )
