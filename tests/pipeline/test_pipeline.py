@@ -48,7 +48,7 @@ def test_frames_due_together_leave_in_can_priority_order(sensors):
     p.start(0.0)
     ticks = [p.tick(0.01 * k + 1e-9) for k in range(101)]  # a live tick starts at or after its deadline
     full = ticks[0]
-    assert len(full) == 9
+    assert len(full) == 10  # every output message of the DBC, TiltDiagC included
     assert [f.arbitration_id for f in full] == sorted(f.arbitration_id for f in full)
     assert all(t[0].arbitration_id == 0x200 for t in ticks)
 
@@ -193,3 +193,55 @@ def test_a_frame_with_a_timestamp_going_back_is_invalid_not_lost(sensors):
     p, _ = _run(frames)
     c = p.counters
     assert (c.invalid_frames, c.frames_lost, c.e2e_errors) == (1, 0, 0)
+
+
+def test_shedding_is_degraded_counted_in_tilt_diag_c_and_not_counted_as_lost(sensors):
+    """The live loop sheds: TiltStatus DEGRADED (never OK) while it does, OK again after;
+    the shed frames are in DiagFramesShed, and the gap they leave in an input's alive
+    counter is not counted again in DiagFramesLost."""
+    p = Pipeline(load_settings())
+    frames = sensors.stream(0.0, 3.0, RATES)
+    first = {}
+    for i, f in enumerate(frames):
+        if f.timestamp >= 1.0:
+            first.setdefault(f.arbitration_id, i)
+    shed = set(first.values())  # one frame of each sensor the loop had no budget for
+    resume = max(shed) + 1
+    out: list[can.Message] = []
+    status = {}
+    for i, f in enumerate(frames):
+        if i in shed:
+            continue
+        if i == resume:
+            p.note_shed(len(shed), set(first))
+        p.shedding = 1.0 <= f.timestamp < 2.0
+        out += p.tick(f.timestamp) if f.timestamp >= p.next_due() else []
+        p.feed(f)
+    est = _decoded(p, out, "TiltEstimate")
+    for t, v in est:
+        status.setdefault(int(t), set()).add(STATUS[v["TiltStatus"]])
+    assert status[1] == {"DEGRADED"} and "OK" in status[0] and status[2] == {"OK"}
+    diag = [v for _, v in _decoded(p, out, "TiltDiagC")]
+    assert diag[-1]["DiagFramesShed"] == 3 and p.counters.frames_lost == 0
+    assert {v["DiagShedding"] for v in diag} == {0, 1}
+    assert diag[-1]["DiagFramesInRate"] == 65535  # SNA: not live, no load figures
+
+
+def test_a_burst_of_frames_does_not_collapse_the_period_or_invent_lost_frames(sensors):
+    """After a stall a sender (or the receiving loop) catches up: 50 gyro frames 10 us apart.
+    The period (and with it the deadline) stays near 2 ms, the sensor is not reported
+    missing afterwards, and no frame is counted lost but for the 100 ms the counter gap
+    itself cannot tell from 3 laps of 15 (before: 15 more per frame after the burst)."""
+    p = Pipeline(load_settings())
+    frames = sensors.stream(0.0, 1.0, {"gyro": 500.0})
+    burst = sensors.stream(1.0, 1.1, {"gyro": 500.0})
+    for i, f in enumerate(burst):
+        f.timestamp = 1.1 + 1e-5 * i  # the 100 ms of frames arrive at once, at the end
+    after = sensors.stream(1.1, 2.0, {"gyro": 500.0})
+    for f in after:
+        f.timestamp += 0.001  # just after the burst, then every 2 ms again
+    list(run_frames(p, frames + burst + after))
+    gyro = p.inputs["gyro"]
+    assert 0.0015 < gyro.period < 0.0025, gyro.period
+    assert p.counters.frames_lost <= 45
+    assert not gyro.missing(after[-1].timestamp + 0.001, 0.0)

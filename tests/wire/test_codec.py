@@ -105,7 +105,27 @@ KNOWN = [
                    "DiagInvalidFrames": 0, "DiagBusErrors": 0, "DiagTxDropped": 0}, 3, "43 D0 8A 00 00 00 00"),
     ("TiltDiagB", {"DiagPotTimeout": 1, "DiagTurnCompensation": 1, "DiagGyroBias": 30.0,
                    "DiagInvalidFrames": 0, "DiagBusErrors": 0, "DiagTxDropped": 0}, 0, "30 30 75 00 00 00 00"),
+    # shedding bit 12 (0x10 in byte 1), 1234 shed = 0x04D2, 1500 frames/s = 0x05DC,
+    # CPU 37.5 % at 0.5 %/bit = 75 = 0x4B, p99 lateness 2.3 ms at 0.1 ms/bit = 23 = 0x17
+    ("TiltDiagC", {"DiagShedding": 1, "DiagFramesShed": 1234, "DiagFramesInRate": 1500,
+                   "DiagCpuLoad": 37.5, "DiagTickLateP99": 2.3}, 9, "19 D2 04 DC 05 4B 17"),
 ]
+
+
+def test_tilt_diag_c_layout(db):
+    """TiltDiagC (0x222): 100 ms, E2E header, load figures with SNA when not live."""
+    m = db.get_message_by_name("TiltDiagC")
+    assert (m.frame_id, m.length, m.cycle_time, m.senders) == (0x222, 8, 100, ["TILTCAN"])
+    assert [s.name for s in m.signals][:2] == ["TiltDiagCCrc", "TiltDiagCCounter"]
+    for name in ("DiagFramesInRate", "DiagCpuLoad", "DiagTickLateP99"):
+        assert "SNA" in {str(v) for v in m.get_signal_by_name(name).choices.values()}, name
+
+
+def test_tilt_diag_c_not_live_is_sna_and_shed_saturates():
+    codec = Codec(DBC)
+    msg = codec.encode("TiltDiagC", {"DiagShedding": 0, "DiagFramesShed": 70000, "DiagFramesInRate": math.nan,
+                                     "DiagCpuLoad": math.nan, "DiagTickLateP99": math.nan}, 0.0, counter=0)
+    assert bytes(msg.data[1:]) == bytes.fromhex("00 FF FF FF FF FF FF")  # 65535 shed (clamped), then SNA
 
 
 @pytest.mark.parametrize("name, signals, counter, payload", KNOWN)

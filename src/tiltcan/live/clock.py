@@ -9,6 +9,7 @@ operator steps the wall clock.
 
 from __future__ import annotations
 
+import math
 import time
 from typing import Protocol
 
@@ -27,7 +28,15 @@ class Clock(Protocol):
 
 
 class SystemClock:
-    """The real clocks: ``time.monotonic`` and ``time.time``."""
+    """The real clocks: ``time.monotonic`` and ``time.time``.
+
+    ``sleep_until`` is ``time.sleep``: a ``clock_gettime`` for the delay, one inside
+    ``time.sleep`` and its ``clock_nanosleep``. An absolute ``clock_nanosleep`` through
+    ctypes saves the two reads, but in-process (the virtual-bus tests, where a player
+    thread shares the GIL) the daemon then woke ahead of the frames due at its
+    deadline: 351-410 valid outputs instead of 434-447 in
+    tests/live/test_live_replay.py, three runs each; so not yet.
+    """
 
     def monotonic(self) -> float:
         return time.monotonic()
@@ -62,7 +71,15 @@ class TimeBase:
         self.offset = clock.wall() - clock.monotonic()
         self.now = 0.0
         self.fixups = 0
+        self.resamples = 0
+        self._last_stamp = -math.inf
         self.update()
+
+    def set_now(self, now: float) -> None:
+        """The loop's own clock read of this wake-up (no clock read here); the offset is
+        re-sampled by :meth:`update` once per status interval, and at once when a stamp
+        shows the wall clock stepped (see :meth:`to_monotonic`)."""
+        self.now = now
 
     def update(self) -> float:
         """Sample the clocks; returns the monotonic now.
@@ -81,12 +98,18 @@ class TimeBase:
         if after - before < OFFSET_NOISE_S and abs(sample - self.offset) > OFFSET_NOISE_S:
             self.offset = sample
         self.now = after
+        self.resamples += 1
         return after
 
     def to_monotonic(self, stamp: float) -> float:
         """A frame timestamp (wall-clock base) in the monotonic base."""
         mapped = stamp - self.offset
         now = self.now
+        if stamp < self._last_stamp:
+            # one socket's stamps never go back: the wall clock was stepped back
+            now = self.update()
+            mapped = stamp - self.offset
+        self._last_stamp = stamp
         if mapped > now + self._future:
             # Frames kept arriving while a long drain ran: 'now' is stale, not the stamp.
             # Giving this frame the stale 'now' could put it before a frame of the same

@@ -10,7 +10,8 @@ fixed-rate scheduler, ``tiltcan demo`` with a simulation; all three share this c
 from __future__ import annotations
 
 import math
-from typing import Callable, Iterator
+import re
+from typing import Callable, Iterable, Iterator
 
 import can
 
@@ -49,6 +50,7 @@ _USED_INPUTS = frozenset({"pendulum", "gyro", "accel"})  # pot is a reference on
 _BITS16 = 16
 _BITS8 = 8
 _isfinite = math.isfinite
+_VALUE = re.compile(r"=\S+ ")  # "PotAngle=-1493.72 outside [-180, 180]" -> "PotAngle outside [-180, 180]"
 
 
 class Pipeline:
@@ -88,6 +90,10 @@ class Pipeline:
         self._primary_now = math.nan
         self.last_pot = math.nan  # the rig's reference tilt, deg (not an estimator input)
         self._turn_state = 0  # DiagTurnCompensation (tiltcan.pipeline.turn)
+        # Set by the live loop (tiltcan.live.load): shedding input makes OK DEGRADED; its
+        # load figures (frames/s, CPU %, p99 tick lateness ms) go out in TiltDiagC.
+        self.shedding = False
+        self.live_load: tuple[float, float, float] = (math.nan, math.nan, math.nan)
 
     # -- configuration -----------------------------------------------------------
 
@@ -147,7 +153,8 @@ class Pipeline:
         try:
             decoded = self._decode(msg, True, e2e_on)  # shape, then E2E, then values
         except FrameError as exc:
-            self._reject("invalid_frames", f"{name}: {exc.reason.split(':')[0]}")
+            # the kind of fault, not its value: a garbage flood must not grow ``reasons`` without bound
+            self._reject("invalid_frames", f"{name}: {_VALUE.sub(' ', exc.reason.split(':')[0])}")
             return
         if e2e_on:
             if decoded.crc_ok is False:
@@ -197,6 +204,15 @@ class Pipeline:
 
     def note_tx_dropped(self, frames: int = 1) -> None:
         self.counters.tx_dropped += frames
+
+    def note_shed(self, frames: int, can_ids: Iterable[int] = ()) -> None:
+        """``frames`` input frames were shed; the alive counters of ``can_ids`` restart,
+        so the gap the live loop made is counted once, as shed, not again as lost."""
+        self.counters.frames_shed += frames
+        for can_id in can_ids:
+            route = self._routes.get(can_id)
+            if route is not None:
+                route[1].counter.reset()
 
     # -- outputs -----------------------------------------------------------------
 
@@ -254,7 +270,7 @@ class Pipeline:
                 return
         if self._needed & self._missing_now or not math.isfinite(primary):
             self.status = TILT_STATUS["INVALID"]
-        elif self._optional & self._missing_now or turn_degraded:
+        elif self._optional & self._missing_now or turn_degraded or self.shedding:
             self.status = TILT_STATUS["DEGRADED"]
         else:
             self.status = TILT_STATUS["OK"]
@@ -305,6 +321,11 @@ class Pipeline:
             "DiagInvalidFrames": saturate(c.invalid_frames, _BITS16),
             "DiagBusErrors": saturate(c.bus_errors, _BITS8),
             "DiagTxDropped": saturate(c.tx_dropped, _BITS8),
+            "DiagShedding": int(self.shedding),
+            "DiagFramesShed": saturate(c.frames_shed, _BITS16),
+            "DiagFramesInRate": self.live_load[0],
+            "DiagCpuLoad": self.live_load[1],
+            "DiagTickLateP99": self.live_load[2],
         }
 
     @staticmethod
