@@ -191,6 +191,12 @@ def _signals(name: str, j: np.ndarray, diag_asin: np.ndarray | None, ctx: _Conte
             "DiagInvalidFrames": np.minimum(c["invalid_frames"][j], 0xFFFF).astype(np.float64),
             "DiagBusErrors": np.minimum(c["bus_errors"][j], 0xFF).astype(np.float64),
             "DiagTxDropped": zero,
+            # TiltDiagC: a log is never shed, and the load figures are the live loop's (SNA here)
+            "DiagShedding": zero,
+            "DiagFramesShed": zero,
+            "DiagFramesInRate": np.full(j.size, np.nan),
+            "DiagCpuLoad": np.full(j.size, np.nan),
+            "DiagTickLateP99": np.full(j.size, np.nan),
         }
     if name.startswith("TiltParams"):
         return {"ParamK": est[j, _F["k"]], "ParamL": est[j, _F["l"]], "ParamM": est[j, _F["m"]],

@@ -14,7 +14,7 @@ import numpy as np
 
 from tiltcan.offline.frames import FrameArrays
 from tiltcan.offline.wirevec import MessageLayout, crc8
-from tiltcan.pipeline.inputs import _GAP_PERIODS, _PERIOD_SMOOTHING, INPUT_MESSAGE, InputState
+from tiltcan.pipeline.inputs import _GAP_PERIODS, _PERIOD_SMOOTHING, _STEP_MAX, _STEP_MIN, INPUT_MESSAGE, InputState
 from tiltcan.wire.e2e import COUNTER_INVALID, COUNTER_MODULO, CounterVerdict
 
 _REJECTED = (CounterVerdict.REPEATED, CounterVerdict.INVALID)
@@ -103,9 +103,9 @@ def _one_input(fa: FrameArrays, idx: np.ndarray, name: str, codec: object, state
         is_sna = (v == lim.sna) if lim.sna is not None else np.zeros(v.shape, dtype=bool)
         out = ~is_sna & ~((lim.minimum <= v) & (v <= lim.maximum))
         _reject(ev, reasons, "invalid_frames", idx[ok & is_sna], f"{name}: {lim.name} is SNA")
-        for j in np.flatnonzero(ok & out):
-            reason = f"{lim.name}={float(v[j]):g} outside [{lim.minimum:g}, {lim.maximum:g}]"
-            _reject(ev, reasons, "invalid_frames", idx[j:j + 1], f"{name}: {reason.split(':')[0]}")
+        # the kind of fault without its value, as the streaming pipeline counts it
+        _reject(ev, reasons, "invalid_frames", idx[ok & out],
+                f"{name}: {lim.name} outside [{lim.minimum:g}, {lim.maximum:g}]")
         ok &= ~is_sna & ~out
     idx = idx[ok]
     values = {k: v[ok] for k, v in values.items()}
@@ -173,12 +173,13 @@ def _all_accepted(t: np.ndarray, counters: np.ndarray | None, state: InputState,
     # InputState.accept's period, frame by frame (dt > 0 here); after[j]: after frame j
     after = [np.nan]
     p = np.nan
-    gap, smooth = _GAP_PERIODS, _PERIOD_SMOOTHING
+    gap, smooth, lo, hi = _GAP_PERIODS, _PERIOD_SMOOTHING, _STEP_MIN, _STEP_MAX
     for d in dt.tolist():
         if p != p:
             p = d
         elif d < gap * p:
-            p += smooth * (d - p)
+            step = min(max(d, lo * p), hi * p)  # a burst moves the estimate boundedly
+            p = p + smooth * (step - p)
         after.append(p)
     period = np.asarray(after)
     if delta is not None:
