@@ -107,3 +107,18 @@ def test_fsspec_urls_in_and_out(logs, tmp_path):
     assert main(["process", str(src), "-o", str(tmp_path / "plain.log"), "-q"]) == 0
     assert (out / src.name).read_bytes() == (tmp_path / "plain.log").read_bytes()
     assert (out / logs[2].name).exists()
+
+
+@pytest.mark.parametrize("extra", [["--json"], ["--dask", "local"]])
+def test_state_with_one_log_and_json_or_dask_names_the_flag(logs, tmp_path, capsys, extra):
+    rc = main(["process", str(logs[0]), "-o", str(tmp_path / "o.log"), "--state", str(tmp_path / "s.json"), *extra])
+    err = capsys.readouterr().err
+    assert rc == 2 and f"--state: not with {extra[0]}" in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "o.log").exists() and not (tmp_path / "s.json").exists()
+
+
+def test_state_with_several_logs_is_refused_before_the_output_folder_is_made(logs, tmp_path, capsys):
+    out = tmp_path / "o"
+    rc = main(["process", *map(str, logs[:2]), "-o", str(out), "--state", str(tmp_path / "s.json")])
+    assert rc == 2 and "--state: give one input log" in capsys.readouterr().err
+    assert not out.exists()

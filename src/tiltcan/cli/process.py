@@ -87,6 +87,14 @@ def _do_process(args: argparse.Namespace) -> int:
     from tiltcan.fleet.remote import is_url
 
     many = len(inputs) > 1 or (not is_url(args.output) and Path(args.output).is_dir())
+    if args.state is not None:  # checked before OUT is created: a refused command leaves nothing behind
+        if many:
+            raise ConfigError("--state: give one input log and one output file (a state file follows one "
+                              "vehicle's log)")
+        for flag, given in (("--dask", args.dask is not None), ("--json", args.json)):
+            if given:
+                raise ConfigError(f"--state: not with {flag} (the state file is resumed and rewritten by a "
+                                  "single-log run in this process)")
     if not many and args.dask is None and not args.json:
         return _single(inputs[0], args, settings)
     from tiltcan.fleet.jobs import output_paths
@@ -102,8 +110,6 @@ def _do_process(args: argparse.Namespace) -> int:
     for src, dst in zip(inputs, outputs):
         if _same_file(src, dst):
             raise LogFormatError(f"output log {dst}: is the input log {src}; choose another folder")
-    if args.state is not None:
-        raise ConfigError("--state: give one input log (a state file follows one vehicle's log)")
     return _many(list(zip(inputs, outputs)), args, settings)
 
 
