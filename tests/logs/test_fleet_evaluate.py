@@ -65,3 +65,22 @@ def test_a_log_without_its_reference_is_reported_and_fails(fleet, tmp_path, caps
     rc = main(["evaluate", str(out / "r0.log"), str(stray), "--truth", str(ins), "--report", str(tmp_path / "rep")])
     assert rc == 1
     assert "stray.log" in capsys.readouterr().out
+
+
+def test_several_input_logs_are_processed_first_as_one_log_is(fleet, tmp_path, capsys):
+    """Input logs (their truth sidecars beside them) score as their processed outputs do."""
+    ins, out = fleet
+    for name in ("r0", "r1"):
+        write_log(simulate("sigmoid-ride" if name == "r0" else "steps", seconds=3.0, seed=40 + int(name[1])),
+                  tmp_path / f"{name}.log")
+    assert main(["evaluate", str(out / "r0.log"), str(out / "r1.log"), "--truth", str(tmp_path),
+                 "--report", str(tmp_path / "a"), "--json"]) == 0
+    expected = json.loads(capsys.readouterr().out)
+    assert main(["evaluate", str(tmp_path / "r0.log"), str(tmp_path / "r1.log"), "--report", str(tmp_path / "b"),
+                 "--json"]) == 0
+    got = json.loads(capsys.readouterr().out)
+    for e, g in zip(expected["logs"], got["logs"]):
+        assert g["rows"] and [r["signal"] for r in g["rows"]] == [r["signal"] for r in e["rows"]]
+        for re_, rg in zip(e["rows"], g["rows"]):
+            assert rg["rms_deg"] == pytest.approx(re_["rms_deg"], rel=1e-9, abs=1e-12), rg["signal"]
+

@@ -65,7 +65,7 @@ def _do_evaluate(args: argparse.Namespace) -> int:
         from tiltcan.fleet.evaluate import run
 
         report = args.report or args.output[0].parent / "evaluation"
-        return run(args.output, args.truth, args.inputs, args.settle, report, args.json)
+        return run(args.output, args.truth, args.inputs, args.settle, report, args.json, settings_from_args(args))
     args.output = args.output[0]
     from rich.console import Console
 

@@ -15,7 +15,12 @@ import statistics
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from typing import TYPE_CHECKING
+
 from tiltcan.errors import TiltcanError
+
+if TYPE_CHECKING:
+    from tiltcan.config import Settings
 
 COLUMNS = ("log", "signal", "rms_deg", "max_abs_deg", "mean_deg", "samples", "coverage")
 FLEET_COLUMNS = ("signal", "logs", "mean_rms_deg", "median_rms_deg", "worst_rms_deg", "worst_log",
@@ -39,19 +44,24 @@ def reference_for(output: Path, truth: Path | None, inputs: Path | None) -> tupl
     return "truth", (truth / f"{output.name}.truth.npz") if truth.is_dir() else truth
 
 
-def score_log(output: Path, truth: Path | None, inputs: Path | None, settle_s: float) -> LogScores:
-    from tiltcan.evaluation import decode_outputs, load_truth, pot_reference, score
-    from tiltcan.logs import read_frames
+def score_log(output: Path, truth: Path | None, inputs: Path | None, settle_s: float,
+              settings: "Settings | None" = None) -> LogScores:
+    """One log's scores; an input log is run through the pipeline (``settings``) first, as
+    ``tiltcan evaluate LOG`` does (:func:`tiltcan.evalsource.load`)."""
+    from tiltcan import evalsource
+    from tiltcan.config import Settings
+    from tiltcan.evaluation import score
 
     result = LogScores(output.name)
     try:
         kind, ref_path = reference_for(output, truth, inputs)
-        reference = load_truth(ref_path) if kind == "truth" else pot_reference(read_frames(ref_path))
-        series, bad = decode_outputs(read_frames(output))
-        scores = score(series, reference, settle_s=settle_s)
+        ev = evalsource.load(output, settings if settings is not None else Settings(),
+                             ref_path if kind == "truth" else None, ref_path if kind == "inputs" else None)
+        scores = score(ev.series, ev.reference, settle_s=settle_s)
     except TiltcanError as exc:
         result.error = str(exc)
         return result
+    bad = ev.e2e_failures
     result.e2e_failures = bad
     result.rows = [{"log": output.name, "signal": s.signal, "rms_deg": s.rms, "max_abs_deg": s.max_abs,
                     "mean_deg": s.mean, "samples": s.samples, "coverage": s.coverage} for s in scores]
@@ -97,7 +107,7 @@ def write_table(rows: list[dict[str, object]], columns: tuple[str, ...], path: P
 
 
 def run(outputs: list[Path], truth: Path | None, inputs: Path | None, settle_s: float, report: Path,
-        as_json: bool) -> int:
+        as_json: bool, settings: "Settings | None" = None) -> int:
     """Score every output log, print the tables, write the report; exit 1 if any log failed."""
     import json
     import sys
@@ -106,7 +116,7 @@ def run(outputs: list[Path], truth: Path | None, inputs: Path | None, settle_s: 
     from rich.table import Table
 
     report.mkdir(parents=True, exist_ok=True)
-    logs = [score_log(o, truth, inputs, settle_s) for o in outputs]
+    logs = [score_log(o, truth, inputs, settle_s, settings) for o in outputs]
     fleet = fleet_summary(logs)
     for log in logs:
         if log.rows:
