@@ -84,3 +84,10 @@ def test_several_input_logs_are_processed_first_as_one_log_is(fleet, tmp_path, c
         for re_, rg in zip(e["rows"], g["rows"]):
             assert rg["rms_deg"] == pytest.approx(re_["rms_deg"], rel=1e-9, abs=1e-12), rg["signal"]
 
+
+def test_plot_with_several_logs_is_one_clear_line(fleet, tmp_path, capsys):
+    ins, out = fleet
+    rc = main(["evaluate", str(out / "r0.log"), str(out / "r1.log"), "--truth", str(ins), "--plot", str(tmp_path / "f")])
+    err = capsys.readouterr().err
+    assert rc == 2 and "--plot" in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "f").exists()

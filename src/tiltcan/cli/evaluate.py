@@ -62,8 +62,12 @@ def scores_table(scores: "list[Score]", title: str) -> "Table":
 
 def _do_evaluate(args: argparse.Namespace) -> int:
     if len(args.output) > 1 or args.report is not None:
+        from tiltcan.errors import ConfigError
         from tiltcan.fleet.evaluate import run
 
+        if args.plot is not None:
+            raise ConfigError(f"--plot {args.plot}: figures are drawn for one LOG; evaluate each log on its own "
+                              "for its figures (several logs write the --report tables)")
         report = args.report or args.output[0].parent / "evaluation"
         return run(args.output, args.truth, args.inputs, args.settle, report, args.json, settings_from_args(args))
     args.output = args.output[0]
