@@ -36,10 +36,10 @@ _CRC = _crc_table()
 
 
 def crc8(frame_id: int, data: np.ndarray) -> np.ndarray:
-    """Profile 1 CRC (data-ID mode BOTH, start 0, no final XOR) of each row's bytes 1..7."""
+    """Profile 1 CRC (data-ID mode BOTH, start 0, no final XOR) of each row's bytes from 1 on."""
     crc = np.full(data.shape[0], _CRC[frame_id & 0xFF], dtype=np.uint8)
     crc = _CRC[crc ^ np.uint8((frame_id >> 8) & 0xFF)]
-    for col in range(1, 8):
+    for col in range(1, data.shape[1]):
         crc = _CRC[crc ^ data[:, col]]
     return crc
 

@@ -21,6 +21,7 @@ import can
 import numpy as np
 
 from tiltcan.errors import LogFormatError, SimulationError
+from tiltcan.offline.wirevec import crc8
 from tiltcan.sim.simulator import SimResult
 
 if TYPE_CHECKING:
@@ -89,30 +90,12 @@ def pack_payloads(codec: Codec, name: str, signals: dict[str, np.ndarray], count
     return words.astype("<u8").view(np.uint8).reshape(-1, 8)[:, : message.length].copy()
 
 
-def _crc8_table() -> np.ndarray:
-    table = np.zeros(256, dtype=np.uint8)
-    for byte in range(256):
-        crc = byte
-        for _ in range(8):
-            crc = ((crc << 1) ^ 0x1D) & 0xFF if crc & 0x80 else (crc << 1) & 0xFF
-        table[byte] = crc
-    return table
-
-
-_CRC8_J1850 = _crc8_table()
-
-
 def protect_payloads(can_id: int, payloads: np.ndarray) -> None:
     """E2E Profile 1 CRC (CRC-8 SAE J1850 over ID low, ID high, bytes 1..7) into byte 0, vectorised.
 
     Same result as ``tiltcan.wire.e2e.protect`` frame by frame (checked in iter_frames and the tests).
     """
-    crc = np.zeros(payloads.shape[0], dtype=np.uint8)
-    for byte in (can_id & 0xFF, (can_id >> 8) & 0xFF):
-        crc = _CRC8_J1850[crc ^ np.uint8(byte)]
-    for col in range(1, payloads.shape[1]):
-        crc = _CRC8_J1850[crc ^ payloads[:, col]]
-    payloads[:, 0] = crc
+    payloads[:, 0] = crc8(can_id, payloads)
 
 
 def _check_against_codec(codec: Codec, name: str, packed: bytes, signals: dict[str, float], counter: int) -> None:
