@@ -57,6 +57,15 @@ def _gather(buf: np.ndarray, start: np.ndarray, width: np.ndarray, cols: int) ->
     return out
 
 
+def _line_bounds(buf: np.ndarray, n_total: int) -> tuple[np.ndarray, np.ndarray]:
+    """Start and end (exclusive) of each non-empty line in the first ``n_total`` bytes of ``buf``."""
+    nl = np.flatnonzero(buf[:n_total] == 10)
+    starts = np.concatenate(([0], nl + 1))
+    ends = np.concatenate((nl, [n_total]))
+    keep = ends > starts
+    return starts[keep], ends[keep]
+
+
 def parse_candump(raw: bytes) -> FrameArrays | None:
     """candump ``-L`` lines ``(T) CHANNEL ID#DATA [R|T]`` into arrays.
 
@@ -68,11 +77,7 @@ def parse_candump(raw: bytes) -> FrameArrays | None:
     buf = np.frombuffer(raw + bytes(64), dtype=np.uint8)  # padded: gathers never run off the end
     if n_total == 0:
         return None
-    nl = np.flatnonzero(buf == 10)
-    starts = np.concatenate(([0], nl + 1))
-    ends = np.concatenate((nl, [n_total]))
-    keep = ends > starts
-    starts, ends = starts[keep], ends[keep]
+    starts, ends = _line_bounds(buf, n_total)
     n = starts.size
     spaces = np.flatnonzero(buf == 32)
     closes = np.flatnonzero(buf == 41)
@@ -205,11 +210,7 @@ def parse_csv(raw: bytes) -> FrameArrays | None:
         return None
     n_total = len(body)
     buf = np.frombuffer(body + bytes(64), dtype=np.uint8)
-    nl = np.flatnonzero(buf == 10)
-    starts = np.concatenate(([0], nl + 1))
-    ends = np.concatenate((nl, [n_total]))
-    keep = ends > starts
-    starts, ends = starts[keep], ends[keep]
+    starts, ends = _line_bounds(buf, n_total)
     n = starts.size
     commas = np.flatnonzero(buf == 44)
     if n == 0 or commas.size == 0:
