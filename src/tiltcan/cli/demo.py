@@ -189,11 +189,12 @@ def _write_commands(out: Path, sim_log: Path, tilt_log: Path, params: Path, live
 
 def _plot(result, series, path: Path) -> Path | None:
     """The demo's overview: truth and the main estimates above, their errors below."""
-    try:
-        from tiltcan import plots
+    from tiltcan import plots
+    from tiltcan.errors import TiltcanError
 
+    try:
         plt = plots._pyplot()
-    except Exception:  # no matplotlib: the figures are optional
+    except TiltcanError:  # no matplotlib: the figures are optional
         return None
     fig, (top, bottom) = plt.subplots(2, 1, figsize=(12, 7.5), sharex=True)
     top.plot(result.t, result.theta_deg, "k", lw=2.4, label="true tilt", zorder=5)
