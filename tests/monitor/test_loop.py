@@ -70,3 +70,23 @@ def test_lost_frames_during_the_outage_are_counted_from_the_counter_and_time():
     row = monitor.stats.snapshot(clock.t).message("TiltEstimate")
     assert row.frames + row.lost == 400  # every frame sent is either seen or counted lost
     assert 50 <= row.lost <= 150  # the 0.5 s outage, plus up to one reopen backoff (max 1 s)
+
+
+def test_a_record_that_cannot_be_opened_closes_the_bus(tmp_path):
+    import pytest
+
+    from tiltcan.errors import TiltcanError
+
+    clock = FakeClock()
+    link = _link(clock, 1.0)
+    buses = []
+
+    def factory(settings, filters):
+        buses.append(link.factory(settings, receive_filters(range(0x800))))
+        return buses[-1]
+
+    monitor = Monitor(BusSettings("fake", "can9"), live=False, out=io.StringIO(), clock=clock, duration_s=1.0,
+                      record=tmp_path / "no" / "seen.log", bus_factory=factory)
+    with pytest.raises(TiltcanError, match="does not exist"):
+        monitor.run()
+    assert buses and all(b.closed for b in buses)

@@ -96,20 +96,21 @@ class Monitor:
 
         if not opened:
             self.bus.open()
-        writer = FrameWriter(self.record, channel=self.settings.channel) if self.record else None
-        clock = self.clock
-        start = clock.monotonic()
-        self.stats.start(start)
-        end = None if self.duration_s is None else start + self.duration_s
-        next_draw = start
-        live_cm = nullcontext()
-        if self.live:
-            from rich.console import Console
-            from rich.live import Live
+        writer = None
+        try:  # from here on the bus is closed however the run ends (a --record that cannot be opened too)
+            writer = FrameWriter(self.record, channel=self.settings.channel) if self.record else None
+            clock = self.clock
+            start = clock.monotonic()
+            self.stats.start(start)
+            end = None if self.duration_s is None else start + self.duration_s
+            next_draw = start
+            live_cm = nullcontext()
+            if self.live:
+                from rich.console import Console
+                from rich.live import Live
 
-            live_cm = Live(console=Console(file=self.out), auto_refresh=False, redirect_stderr=False,
-                           vertical_overflow="crop")
-        try:
+                live_cm = Live(console=Console(file=self.out), auto_refresh=False, redirect_stderr=False,
+                               vertical_overflow="crop")
             with live_cm as live:
                 while not self._stop.is_set():
                     now = clock.monotonic()
