@@ -91,3 +91,10 @@ def test_plot_with_several_logs_is_one_clear_line(fleet, tmp_path, capsys):
     err = capsys.readouterr().err
     assert rc == 2 and "--plot" in err and len(err.strip().splitlines()) == 1
     assert not (tmp_path / "f").exists()
+
+
+def test_svg_without_plot_is_one_clear_line(fleet, capsys):
+    ins, out = fleet
+    rc = main(["evaluate", str(out / "r0.log"), "--truth", str(ins / "r0.log.truth.npz"), "--svg"])
+    err = capsys.readouterr().err
+    assert rc == 2 and "--svg" in err and "--plot" in err and len(err.strip().splitlines()) == 1

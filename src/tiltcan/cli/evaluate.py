@@ -61,6 +61,10 @@ def scores_table(scores: "list[Score]", title: str) -> "Table":
 
 
 def _do_evaluate(args: argparse.Namespace) -> int:
+    if args.svg and args.plot is None:
+        from tiltcan.errors import ConfigError
+
+        raise ConfigError("--svg: SVG figures are written beside the PNGs of --plot DIR; give --plot DIR")
     if len(args.output) > 1 or args.report is not None:
         from tiltcan.errors import ConfigError
         from tiltcan.fleet.evaluate import run
