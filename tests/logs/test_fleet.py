@@ -122,3 +122,10 @@ def test_state_with_several_logs_is_refused_before_the_output_folder_is_made(log
     rc = main(["process", *map(str, logs[:2]), "-o", str(out), "--state", str(tmp_path / "s.json")])
     assert rc == 2 and "--state: give one input log" in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_state_without_supervision_is_refused(logs, tmp_path, capsys):
+    rc = main(["process", str(logs[0]), "-o", str(tmp_path / "o.log"), "--state", str(tmp_path / "s.json")])
+    err = capsys.readouterr().err
+    assert rc == 2 and "--state: live supervision is off" in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "o.log").exists()

@@ -95,6 +95,9 @@ def _do_process(args: argparse.Namespace) -> int:
             if given:
                 raise ConfigError(f"--state: not with {flag} (the state file is resumed and rewritten by a "
                                   "single-log run in this process)")
+        if not settings.supervision.enabled:
+            raise ConfigError("--state: live supervision is off (supervision.enabled = false): nothing would "
+                              "resume or update the state file; --set supervision.enabled=true or drop --state")
     if not many and args.dask is None and not args.json:
         return _single(inputs[0], args, settings)
     from tiltcan.fleet.jobs import output_paths
