@@ -22,6 +22,10 @@ from tiltcan.errors import TiltcanError
 from tiltcan.evaluation import Score, Series
 
 if TYPE_CHECKING:
+    from types import ModuleType
+
+    from matplotlib.figure import Figure
+
     from tiltcan.evalsource import Evaluated
 
 FONT = {"font.size": 12, "axes.titlesize": 14, "axes.labelsize": 13, "legend.fontsize": 11,
@@ -59,8 +63,8 @@ def _span(s: Series, reference: Series, settle_s: float) -> np.ndarray:
     return (s.t >= reference.t[0] + settle_s) & (s.t <= reference.t[-1])
 
 
-def estimator_figure(plt, name: str, s: Series, reference: Series, ref_label: str, score: Score | None,
-                     settle_s: float, title: str):
+def estimator_figure(plt: "ModuleType", name: str, s: Series, reference: Series, ref_label: str,
+                     score: Score | None, settle_s: float, title: str) -> "Figure":
     """Angle vs reference (top) and error vs time (bottom) of one signal."""
     keep = _span(s, reference, settle_s)
     t, v = s.t[keep], s.value[keep]
@@ -89,7 +93,7 @@ def estimator_figure(plt, name: str, s: Series, reference: Series, ref_label: st
     return fig
 
 
-def errors_figure(plt, scores: Sequence[Score], title: str):
+def errors_figure(plt: "ModuleType", scores: Sequence[Score], title: str) -> "Figure":
     """RMS and max |error| per estimator, grouped bars labelled with their values."""
     shown = [s for s in scores if s.samples]
     x = np.arange(len(shown))
@@ -142,8 +146,8 @@ def sweep_errors(s: Series, reference: Series, crossings: np.ndarray) -> np.ndar
     return out
 
 
-def sweep_figure(plt, series: dict[str, Series], reference: Series, names: Sequence[str], settle_s: float,
-                 title: str):
+def sweep_figure(plt: "ModuleType", series: dict[str, Series], reference: Series, names: Sequence[str],
+                 settle_s: float, title: str) -> "Figure":
     tc, f = cycles(reference, reference.t[0] + settle_s)
     fig, ax = plt.subplots(figsize=(11, 6))
     for name in names:

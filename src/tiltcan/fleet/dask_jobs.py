@@ -13,6 +13,8 @@ from typing import TYPE_CHECKING
 from tiltcan.errors import TiltcanError
 
 if TYPE_CHECKING:
+    from distributed import Client, LocalCluster
+
     from tiltcan.config import Settings
     from tiltcan.fleet.jobs import LogResult
 
@@ -21,7 +23,7 @@ class ClusterError(TiltcanError):
     """The Dask scheduler cannot be reached or the extra is not installed."""
 
 
-def _client(address: str, workers: int):
+def _client(address: str, workers: int) -> "tuple[Client, LocalCluster | None]":
     try:
         from distributed import Client, LocalCluster
     except ImportError as exc:
@@ -49,7 +51,7 @@ def run_dask(jobs: list[tuple[str, str]], settings: "Settings", engine: str, add
 
 
 
-def run_dask_on(client, jobs: list[tuple[str, str]], settings: "Settings", engine: str,  # type: ignore[no-untyped-def]
+def run_dask_on(client: "Client", jobs: list[tuple[str, str]], settings: "Settings", engine: str,
                 on_done: "Callable[[LogResult], None] | None" = None) -> "list[LogResult]":
     """The jobs on an open ``distributed.Client``, one task of :func:`process_one` per log."""
     from distributed import as_completed

@@ -19,6 +19,7 @@ from tiltcan.errors import LogFormatError, TiltcanError
 
 if TYPE_CHECKING:
     from tiltcan.config import Settings
+    from tiltcan.logs import ProcessReport
 
 ENGINES = ("batch", "stream")
 
@@ -43,7 +44,7 @@ class LogResult:
         return asdict(self)
 
 
-def run_engine(source: Path, target: Path, settings: "Settings", engine: str):  # -> ProcessReport
+def run_engine(source: Path, target: Path, settings: "Settings", engine: str) -> "ProcessReport":
     if engine == "stream":
         from tiltcan.logs import process_log
 

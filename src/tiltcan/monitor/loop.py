@@ -12,7 +12,7 @@ import sys
 import threading
 from contextlib import nullcontext
 from pathlib import Path
-from typing import IO, Callable
+from typing import IO, TYPE_CHECKING, Callable
 
 import can
 
@@ -21,6 +21,9 @@ from tiltcan.live.clock import Clock, SystemClock
 from tiltcan.live.settings import BusSettings
 from tiltcan.monitor.stats import BusStats, Snapshot
 from tiltcan.monitor.view import BusLine, Truth, plain_line, render
+
+if TYPE_CHECKING:
+    from rich.console import RenderableType
 
 TruthFn = Callable[[Snapshot], "Truth | None"]
 
@@ -84,7 +87,7 @@ class Monitor:
         return BusLine(b.name, b.up, b.last_fault if not b.up else "", down,
                        str(self.record) if self.record else "")
 
-    def frame(self, now: float):  # -> RenderableType | str
+    def frame(self, now: float) -> "RenderableType | str":
         snap = self.stats.snapshot(now)
         truth = self.truth(snap) if self.truth else None
         bus = self.bus_line(now)
