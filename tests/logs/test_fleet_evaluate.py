@@ -98,3 +98,15 @@ def test_svg_without_plot_is_one_clear_line(fleet, capsys):
     rc = main(["evaluate", str(out / "r0.log"), "--truth", str(ins / "r0.log.truth.npz"), "--svg"])
     err = capsys.readouterr().err
     assert rc == 2 and "--svg" in err and "--plot" in err and len(err.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize("second", ["other/r0.log", "r0.blf", "fleet.log"])
+def test_two_logs_writing_the_same_table_are_refused(fleet, tmp_path, capsys, second):
+    ins, out = fleet
+    twin = tmp_path / second
+    twin.parent.mkdir(exist_ok=True)
+    twin.write_bytes(b"")
+    rc = main(["evaluate", str(out / "r0.log"), str(twin), "--truth", str(ins), "--report", str(tmp_path / "rep")])
+    err = capsys.readouterr().err
+    assert rc == 2 and "would both write" in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "rep").exists()

@@ -115,6 +115,15 @@ def run(outputs: list[Path], truth: Path | None, inputs: Path | None, settle_s: 
     from rich.console import Console
     from rich.table import Table
 
+    from tiltcan.errors import ConfigError
+
+    tables: dict[str, str] = {"fleet": "the fleet summary"}
+    for o in outputs:  # one table per log, named by its stem: two must not write the same file
+        stem = Path(o.name).stem
+        if stem in tables:
+            raise ConfigError(f"{tables[stem]} and log {o} would both write {report / stem}.csv; "
+                              "rename the log or evaluate the logs with different --report folders")
+        tables[stem] = f"log {o}"
     report.mkdir(parents=True, exist_ok=True)
     logs = [score_log(o, truth, inputs, settle_s, settings) for o in outputs]
     fleet = fleet_summary(logs)
