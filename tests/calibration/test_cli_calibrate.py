@@ -218,3 +218,19 @@ def test_several_logs_are_fitted_together(tmp_path, capsys) -> None:
     fitted = load_settings(params=out).estimation.pendulum
     for key, value in truth.items():
         assert abs(getattr(fitted, key) / value - 1.0) < 0.05, key
+
+
+def test_params_file_that_cannot_be_created_is_one_error(tmp_path, monkeypatch) -> None:
+    """A folder the user may not write (EACCES from mkstemp; root here, so it is injected)."""
+    import tempfile
+
+    from tiltcan.calibration.paramsfile import write_params
+    from tiltcan.errors import TiltcanError
+
+    def refuse(*args, **kwargs):
+        raise PermissionError(13, "Permission denied")
+
+    monkeypatch.setattr(tempfile, "mkstemp", refuse)
+    with pytest.raises(TiltcanError, match=r"params file .*p\.toml: cannot write: Permission denied"):
+        write_params(tmp_path / "p.toml", {"estimation": {"mount_offset": 1.0}})
+    assert list(tmp_path.iterdir()) == []

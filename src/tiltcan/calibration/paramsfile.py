@@ -75,12 +75,14 @@ def write_params(path: Path | str, doc: Mapping[str, Mapping[str, Any]], header:
     if not path.parent.is_dir():
         raise TiltcanError(f"params file {path}: folder {path.parent} does not exist")
     text = dumps(doc, header)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    tmp = None
     try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)  # EACCES, ENOSPC: one line too
         with os.fdopen(fd, "w", encoding="utf-8") as f:
             f.write(text)
         os.replace(tmp, path)
     except OSError as exc:
-        Path(tmp).unlink(missing_ok=True)
+        if tmp is not None:
+            Path(tmp).unlink(missing_ok=True)
         raise TiltcanError(f"params file {path}: cannot write: {exc.strerror or exc}") from exc
     return path
