@@ -234,3 +234,17 @@ def test_params_file_that_cannot_be_created_is_one_error(tmp_path, monkeypatch) 
     with pytest.raises(TiltcanError, match=r"params file .*p\.toml: cannot write: Permission denied"):
         write_params(tmp_path / "p.toml", {"estimation": {"mount_offset": 1.0}})
     assert list(tmp_path.iterdir()) == []
+
+
+def test_a_missing_output_folder_is_refused_before_reading(tmp_path, capsys, monkeypatch) -> None:
+    import tiltcan.calibration.data as data
+
+    def never(*args, **kwargs):
+        raise AssertionError("read a log although the params file cannot be written")
+
+    monkeypatch.setattr(data, "read_segment", never)
+    out = tmp_path / "no" / "p.toml"
+    assert main(["calibrate", str(tmp_path / "x.log"), "-o", str(out), "-q"]) == 1
+    assert main(["calibrate", "--zero", str(tmp_path / "x.log"), "-o", str(out), "-q"]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 2 and all(f"folder {out.parent} does not exist" in line for line in err)

@@ -40,6 +40,8 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:  # type: igno
 def _do_calibrate(args: argparse.Namespace) -> int:
     from tiltcan.calibration.data import CalibrationError
 
+    if not args.output.parent.is_dir():  # before the fit, not after it
+        raise CalibrationError(f"params file {args.output}: folder {args.output.parent} does not exist")
     if args.zero is not None:
         if args.inputs:
             raise CalibrationError("give either calibration logs or --zero LOG, not both")
