@@ -70,8 +70,8 @@ def _do_evaluate(args: argparse.Namespace) -> int:
         from tiltcan.fleet.evaluate import run
 
         if args.plot is not None:
-            raise ConfigError(f"--plot {args.plot}: figures are drawn for one LOG; evaluate each log on its own "
-                              "for its figures (several logs write the --report tables)")
+            raise ConfigError(f"--plot {args.plot}: figures are drawn for one LOG without --report; evaluate "
+                              "each log on its own for its figures (several logs or --report write the tables)")
         report = args.report or args.output[0].parent / "evaluation"
         return run(args.output, args.truth, args.inputs, args.settle, report, args.json, settings_from_args(args))
     args.output = args.output[0]
