@@ -136,8 +136,8 @@ def run_live(
     sys.setswitchinterval(0.0005)  # player, daemon and view share one GIL: switch often
     played: list = []
     player_bus = None
+    daemon_thread = threading.Thread(target=run_daemon, name="tiltcan-run", daemon=True)
     try:
-        daemon_thread = threading.Thread(target=run_daemon, name="tiltcan-run", daemon=True)
         daemon_thread.start()
         monitor.bus.open()  # before the first frame: a virtual bus only delivers to buses already open
         kwargs = {"preserve_timestamps": True} if settings.bus.interface == "virtual" else {}
@@ -162,7 +162,12 @@ def run_live(
             player.join(5.0)
             daemon.request_stop()
             daemon_thread.join(10.0)
-    finally:
+    finally:  # however the run ended (a bus that would not open too): no daemon or bus left behind
+        stop.set()
+        daemon.request_stop()
+        if daemon_thread.is_alive():
+            daemon_thread.join(10.0)
+        monitor.bus.close()
         sys.setswitchinterval(old_switch)
         if player_bus is not None:
             player_bus.shutdown()
