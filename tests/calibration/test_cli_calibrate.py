@@ -218,3 +218,33 @@ def test_several_logs_are_fitted_together(tmp_path, capsys) -> None:
     fitted = load_settings(params=out).estimation.pendulum
     for key, value in truth.items():
         assert abs(getattr(fitted, key) / value - 1.0) < 0.05, key
+
+
+def test_params_file_that_cannot_be_created_is_one_error(tmp_path, monkeypatch) -> None:
+    """A folder the user may not write (EACCES from mkstemp; root here, so it is injected)."""
+    import tempfile
+
+    from tiltcan.calibration.paramsfile import write_params
+    from tiltcan.errors import TiltcanError
+
+    def refuse(*args, **kwargs):
+        raise PermissionError(13, "Permission denied")
+
+    monkeypatch.setattr(tempfile, "mkstemp", refuse)
+    with pytest.raises(TiltcanError, match=r"params file .*p\.toml: cannot write: Permission denied"):
+        write_params(tmp_path / "p.toml", {"estimation": {"mount_offset": 1.0}})
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_missing_output_folder_is_refused_before_reading(tmp_path, capsys, monkeypatch) -> None:
+    import tiltcan.calibration.data as data
+
+    def never(*args, **kwargs):
+        raise AssertionError("read a log although the params file cannot be written")
+
+    monkeypatch.setattr(data, "read_segment", never)
+    out = tmp_path / "no" / "p.toml"
+    assert main(["calibrate", str(tmp_path / "x.log"), "-o", str(out), "-q"]) == 1
+    assert main(["calibrate", "--zero", str(tmp_path / "x.log"), "-o", str(out), "-q"]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 2 and all(f"folder {out.parent} does not exist" in line for line in err)

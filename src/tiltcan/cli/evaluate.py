@@ -61,11 +61,19 @@ def scores_table(scores: "list[Score]", title: str) -> "Table":
 
 
 def _do_evaluate(args: argparse.Namespace) -> int:
+    if args.svg and args.plot is None:
+        from tiltcan.errors import ConfigError
+
+        raise ConfigError("--svg: SVG figures are written beside the PNGs of --plot DIR; give --plot DIR")
     if len(args.output) > 1 or args.report is not None:
+        from tiltcan.errors import ConfigError
         from tiltcan.fleet.evaluate import run
 
+        if args.plot is not None:
+            raise ConfigError(f"--plot {args.plot}: figures are drawn for one LOG without --report; evaluate "
+                              "each log on its own for its figures (several logs or --report write the tables)")
         report = args.report or args.output[0].parent / "evaluation"
-        return run(args.output, args.truth, args.inputs, args.settle, report, args.json)
+        return run(args.output, args.truth, args.inputs, args.settle, report, args.json, settings_from_args(args))
     args.output = args.output[0]
     from rich.console import Console
 

@@ -12,7 +12,7 @@ import sys
 import threading
 from contextlib import nullcontext
 from pathlib import Path
-from typing import IO, Callable
+from typing import IO, TYPE_CHECKING, Callable
 
 import can
 
@@ -21,6 +21,9 @@ from tiltcan.live.clock import Clock, SystemClock
 from tiltcan.live.settings import BusSettings
 from tiltcan.monitor.stats import BusStats, Snapshot
 from tiltcan.monitor.view import BusLine, Truth, plain_line, render
+
+if TYPE_CHECKING:
+    from rich.console import RenderableType
 
 TruthFn = Callable[[Snapshot], "Truth | None"]
 
@@ -84,7 +87,7 @@ class Monitor:
         return BusLine(b.name, b.up, b.last_fault if not b.up else "", down,
                        str(self.record) if self.record else "")
 
-    def frame(self, now: float):  # -> RenderableType | str
+    def frame(self, now: float) -> "RenderableType | str":
         snap = self.stats.snapshot(now)
         truth = self.truth(snap) if self.truth else None
         bus = self.bus_line(now)
@@ -96,20 +99,21 @@ class Monitor:
 
         if not opened:
             self.bus.open()
-        writer = FrameWriter(self.record, channel=self.settings.channel) if self.record else None
-        clock = self.clock
-        start = clock.monotonic()
-        self.stats.start(start)
-        end = None if self.duration_s is None else start + self.duration_s
-        next_draw = start
-        live_cm = nullcontext()
-        if self.live:
-            from rich.console import Console
-            from rich.live import Live
+        writer = None
+        try:  # from here on the bus is closed however the run ends (a --record that cannot be opened too)
+            writer = FrameWriter(self.record, channel=self.settings.channel) if self.record else None
+            clock = self.clock
+            start = clock.monotonic()
+            self.stats.start(start)
+            end = None if self.duration_s is None else start + self.duration_s
+            next_draw = start
+            live_cm = nullcontext()
+            if self.live:
+                from rich.console import Console
+                from rich.live import Live
 
-            live_cm = Live(console=Console(file=self.out), auto_refresh=False, redirect_stderr=False,
-                           vertical_overflow="crop")
-        try:
+                live_cm = Live(console=Console(file=self.out), auto_refresh=False, redirect_stderr=False,
+                               vertical_overflow="crop")
             with live_cm as live:
                 while not self._stop.is_set():
                     now = clock.monotonic()
