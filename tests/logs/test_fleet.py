@@ -129,3 +129,18 @@ def test_state_without_supervision_is_refused(logs, tmp_path, capsys):
     err = capsys.readouterr().err
     assert rc == 2 and "--state: live supervision is off" in err and len(err.strip().splitlines()) == 1
     assert not (tmp_path / "o.log").exists()
+
+
+def test_an_unexpected_fault_in_one_log_is_recorded_not_raised(tmp_path, monkeypatch):
+    """process_one never lets one log's fault stop the others: a bug is a failed record naming it."""
+    from tiltcan.config import load_settings
+    from tiltcan.fleet import jobs
+
+    def broken(src, dst, settings, engine):
+        raise RuntimeError("boom")
+
+    monkeypatch.setattr(jobs, "run_engine", broken)
+    src = tmp_path / "in.log"
+    src.write_text("(0.000000) vcan0 100#0000000000000000\n")
+    r = jobs.process_one(str(src), str(tmp_path / "out.log"), load_settings())
+    assert not r.ok and "RuntimeError: boom" in r.error and str(src) in r.error

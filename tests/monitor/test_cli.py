@@ -25,7 +25,9 @@ def test_piped_one_plain_line_per_second():
     lines = r.stdout.splitlines()
     t = [float(line.split()[0][2:-1]) for line in lines]  # "t=1.0s"
     assert t[0] == 0.0 and 3 <= len(t) <= 4, lines  # 0, 1, 2 (and the final state, if 2 came late)
-    assert all(0.9 <= b - a <= 1.5 for a, b in zip(t[:3], t[1:3])), t  # one a second (a busy host may delay one)
+    # the spacing (one line a second) is tested on an injected clock in test_loop.py; here, in
+    # real time on a possibly busy host, only that the lines move forward
+    assert all(b > a for a, b in zip(t, t[1:])), t
     assert all(line.startswith("t=") and "tiltcan=absent" in line for line in lines)
     assert "\x1b[" not in r.stdout
 

@@ -67,6 +67,8 @@ def process_one(source: str, target: str, settings: "Settings", engine: str = "b
         result.error = str(exc)
     except OSError as exc:
         result.error = f"{source}: {exc.strerror or exc}"
+    except Exception as exc:  # a fault in one log must not stop the others: recorded, named, exit 1
+        result.error = f"{source}: internal error {type(exc).__name__}: {exc}"
     else:
         result.ok = True
         result.frames_in, result.frames_out = report.frames_in, report.frames_out
