@@ -3,8 +3,8 @@
 One daemon run, 40 % off parameters, two live replays of the same simulated ride:
 the first with supervision off, then SIGHUP switches it on (config changed), the second
 with its fits running in the worker process. Then SIGHUP with a changed params file,
-then with an invalid one. Asserted from candump's recording: DiagLoopOverrun stays 0
-throughout, TiltEstimate's period p99 with supervision running is that of the replay
+then with an invalid one. Asserted from candump's recording: DiagLoopOverrun grows no
+more with supervision than without it (the guest's own misses), TiltEstimate's period p99 with supervision running is that of the replay
 without it, updates are published in TiltParams, the params file takes effect."""
 
 from __future__ import annotations
@@ -117,7 +117,8 @@ def _overruns_during(db, rec, t0, t1) -> int:
 
 def test_loop_overrun_supervision_adds_none(run):
     """DiagLoopOverrun does not grow while supervision runs. With a quiet host (the guest's
-    cangen floor p99 |dev| < 2 ms) it stays 0 in both replays. With the host overloaded the
+    cangen floor p99 |dev| < 2 ms) it grows by no more with supervision than without (the
+    guest's own misses, a few in 20 s). With the host overloaded the
     guest itself misses deadlines by tens of ms (floor p99 |dev| 10-43 ms seen at host load
     8-10, both replays counting 120-520 late ticks in either order): then only a gross
     failure is detectable -- fits holding up the loop would make nearly every one of the
@@ -132,7 +133,9 @@ def test_loop_overrun_supervision_adds_none(run):
     print(f"guest floor p99 |dev| {floor * 1e3:.2f} ms; DiagLoopOverrun +{without} without supervision, "
           f"+{with_sup} with it")
     if floor < QUIET_FLOOR_S:
-        assert without == 0 and with_sup == 0, (without, with_sup)
+        # a quiet guest still misses a 5 ms deadline a few times in 20 s with or without
+        # supervision (4 and 3 seen): supervision must add none beyond that noise
+        assert with_sup <= without + 2, (without, with_sup)
     else:
         assert with_sup <= 3 * without + 50, (with_sup, without, floor)
 
