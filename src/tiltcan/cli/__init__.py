@@ -18,11 +18,14 @@ EXIT_FAILURE = 1   # the work failed at run time (a bus that never opened, an un
 EXIT_USAGE = 2     # the command, a file or a setting named on it is wrong
 
 
-def _subcommand_modules() -> list[object]:
-    return [importlib.import_module(f"tiltcan.cli.{name}") for name in SUBCOMMANDS]
+def _subcommand_modules(only: str | None = None) -> list[object]:
+    names = (only,) if only in SUBCOMMANDS else SUBCOMMANDS
+    return [importlib.import_module(f"tiltcan.cli.{name}") for name in names]
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(only: str | None = None) -> argparse.ArgumentParser:
+    """The full parser; with ``only`` a known subcommand, just that one (start-up: the other
+    subcommands' modules are not imported when the command line names one)."""
     parser = argparse.ArgumentParser(
         prog="tiltcan",
         description="Vibration-proof tilt angle from a pendulum encoder and a gyro, on CAN.",
@@ -30,14 +33,15 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"tiltcan {__version__}")
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND")
     subparsers.required = True
-    for module in _subcommand_modules():
+    for module in _subcommand_modules(only):
         module.add_subparser(subparsers)  # type: ignore[attr-defined]
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run one tiltcan command; returns the process exit code."""
-    parser = build_parser()
+    argv = list(sys.argv[1:] if argv is None else argv)
+    parser = build_parser(argv[0] if argv else None)
     args = parser.parse_args(argv)
     try:
         return int(args.func(args))
