@@ -178,7 +178,12 @@ def _all_accepted(t: np.ndarray, counters: np.ndarray | None, state: InputState,
         if p != p:
             p = d
         elif d < gap * p:
-            step = min(max(d, lo * p), hi * p)  # a burst moves the estimate boundedly
+            # min(max(d, lo * p), hi * p), inline: a burst moves the estimate boundedly
+            step = lo * p
+            if d > step:
+                step = hi * p
+                if d < step:
+                    step = d
             p = p + smooth * (step - p)
         after.append(p)
     period = np.asarray(after)
