@@ -81,7 +81,7 @@ def _one_input(fa: FrameArrays, idx: np.ndarray, name: str, codec: object, state
     _reject(ev, reasons, "invalid_frames", idx[remote], f"{name}: remote frame")
     idx = idx[~remote]
     wrong = fa.nbytes[idx] != length
-    for nb in np.unique(fa.nbytes[idx][wrong]):
+    for nb in sorted(set(fa.nbytes[idx][wrong].tolist())):  # not np.unique: it imports numpy.ma (~13 ms)
         _reject(ev, reasons, "invalid_frames", idx[wrong & (fa.nbytes[idx] == nb)],
                 f"{name}: DLC {int(nb)}, {message.name} has {length}")
     idx = idx[~wrong]
