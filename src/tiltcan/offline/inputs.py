@@ -81,7 +81,7 @@ def _one_input(fa: FrameArrays, idx: np.ndarray, name: str, codec: object, state
     _reject(ev, reasons, "invalid_frames", idx[remote], f"{name}: remote frame")
     idx = idx[~remote]
     wrong = fa.nbytes[idx] != length
-    for nb in np.unique(fa.nbytes[idx][wrong]):
+    for nb in sorted(set(fa.nbytes[idx][wrong].tolist())):  # not np.unique: it imports numpy.ma (~13 ms)
         _reject(ev, reasons, "invalid_frames", idx[wrong & (fa.nbytes[idx] == nb)],
                 f"{name}: DLC {int(nb)}, {message.name} has {length}")
     idx = idx[~wrong]
@@ -178,7 +178,12 @@ def _all_accepted(t: np.ndarray, counters: np.ndarray | None, state: InputState,
         if p != p:
             p = d
         elif d < gap * p:
-            step = min(max(d, lo * p), hi * p)  # a burst moves the estimate boundedly
+            # min(max(d, lo * p), hi * p), inline: a burst moves the estimate boundedly
+            step = lo * p
+            if d > step:
+                step = hi * p
+                if d < step:
+                    step = d
             p = p + smooth * (step - p)
         after.append(p)
     period = np.asarray(after)
