@@ -9,6 +9,7 @@ by `systemd-analyze security` unchanged.
 from __future__ import annotations
 
 import re
+from pathlib import Path
 
 import pytest
 
@@ -55,6 +56,7 @@ def service(systemd_guest):
         frames_of 200 1 2 && mark flowing_at_start
         PID=$(prop MainPID)
         cp /proc/$PID/status "$JOB/proc_status.txt"
+        cp /proc/$PID/stat "$JOB/proc_stat.txt"
         ps -o user= -p $PID > "$JOB/user.txt"
         rec
         frames_of 200 500 20  # 5 s of TiltEstimate: a median the guest's jitter cannot move by 1 %
@@ -115,6 +117,19 @@ def test_runs_as_a_dynamic_user_without_capabilities(service):
     assert int(cap_eff, 16) == 0, cap_eff
     assert re.search(r"^NoNewPrivs:\s+1", status, re.M)
     assert service.text("user.txt").strip() not in ("", "root")
+
+
+def test_runs_real_time_fifo_as_the_unit_says_under_the_hardening(service):
+    """CPUSchedulingPolicy=fifo/CPUSchedulingPriority= are applied by systemd before it drops
+    to the dynamic user, despite RestrictRealtime= (issue 11: the ticks keep time under a
+    flood only so, docs/benchmarks.md)."""
+    unit = (Path(__file__).resolve().parents[2] / "systemd" / "tiltcan@.service").read_text()
+    assert re.search(r"^CPUSchedulingPolicy=fifo$", unit, re.M), "the unit asks for SCHED_FIFO"
+    want = int(re.search(r"^CPUSchedulingPriority=(\d+)$", unit, re.M).group(1))
+    stat = service.text("proc_stat.txt")
+    fields = stat[stat.rindex(")") + 2:].split()  # proc(5) fields from 3 on, after comm
+    rt_priority, policy = int(fields[40 - 3]), int(fields[41 - 3])
+    assert (policy, rt_priority) == (1, want), (policy, rt_priority)  # 1 = SCHED_FIFO
 
 
 def test_outputs_flow_with_e2e_at_cycle_time(service):

@@ -19,8 +19,10 @@ wait_socket() {
 }
 # wait for N frames of one ID (hex, no 0x), at most S seconds
 frames_of() { timeout "$3" candump -n "$2" "$CAN,$1:7FF" > /dev/null; }
+# DAEMON_PRIO: a command prefix setting the daemon's priority, e.g. "chrt -f 10" (as
+# systemd/tiltcan@.service starts it: CPUSchedulingPolicy=fifo, priority 10); none by default
 start_daemon() {
-  "$VBIN/tiltcan" run --interface socketcan --channel "$CAN" "$@" \
+  ${DAEMON_PRIO:-} "$VBIN/tiltcan" run --interface socketcan --channel "$CAN" "$@" \
       > "$RECDIR/run.out" 2> "$RECDIR/run.err" &
   DAEMON=$!
   # start-up in the guest is slow (Python imports through slow system calls)

@@ -35,6 +35,9 @@ SECONDS = 8.0
 
 SCRIPT = r"""
 D={data}
+# as the unit starts it (CPUSchedulingPolicy=fifo, CPUSchedulingPriority=10): at nice 0 the
+# flood's ticks woke 17-25 ms late (docs/benchmarks.md)
+DAEMON_PRIO="chrt -f 10"
 # outputs, the three sensor IDs and the floor's ID: the flood on 0x103 never loads the recorder
 rec() {{ candump -L "$CAN,200:780,100:7FE,102:7FF,{floor:X}:7FF" >> "$RECDIR/rec.log" 2>> "$JOB/candump.err" & REC=$!; wait_socket $REC; }}
 ticks() {{ awk '{{print $14 + $15}}' /proc/$1/stat; }}
@@ -337,8 +340,9 @@ def test_overload_keeps_the_cycle_degrades_and_recovers(load_run, tmp_path):
     floor = np.diff(_times(rec, FLOOR_ID, t0, t1))  # the guest's floor during the flood
     assert len(gaps) > 100 and len(floor) > 100, (len(gaps), len(floor))
     p99 = float(np.percentile(gaps, 99))
-    # The issue's 15 ms is not met in the one-CPU guest: cangen -g 0 takes the CPU the loop
-    # needs, and on a quiet host p99 was 16-52 ms (docs/benchmarks.md). What the test holds
+    # The daemon runs SCHED_FIFO as the unit starts it: on a quiet host p99 11.5-12.4 ms
+    # (4 runs; 12.5-27 ms at nice 0, docs/benchmarks.md). Under a busy host the one-CPU
+    # guest itself stalls (its bare 10 ms sender jitters by tens of ms), so what the test holds
     # is that the outputs never starve: the median period stays 10 ms and the p99 stays
     # within 3x the floor's own jitter during the flood plus 50 ms (the old loop stalled for
     # seconds and sent a fraction of its ticks; a loop that reads the flood before its ticks
@@ -363,11 +367,12 @@ def test_overload_keeps_the_cycle_degrades_and_recovers(load_run, tmp_path):
     after = [(t, v) for t, v in est if t > t1]
     ok_at = next((t for t, v in after if v["TiltStatus"] == 0), math.inf)
     shed = [v["DiagFramesShed"] for t, v in diag]
-    print(f"flood: TiltEstimate p99 {p99 * 1e3:.2f} ms (allowed {allowed * 1e3:.2f}) over {len(gaps)} periods; "
+    print(f"flood: TiltEstimate p99 {p99 * 1e3:.2f} ms (allowed {allowed * 1e3:.2f}) over {len(gaps)} periods (floor p99 {float(np.percentile(floor, 99)) * 1e3:.2f} ms); "
           f"statuses during {[(s, sum(1 for _, x in during if x == s)) for s in sorted({x for _, x in during})]}, "
           f"{len(fresh)} ticks with every sensor on the bus, {sum(1 for s in fresh if s == 1)} DEGRADED; "
           f"OK {ok_at - t1:.3f} s after; DiagFramesShed {shed[0]} -> {shed[-1]}; frames in/s during "
-          f"{[v['DiagFramesInRate'] for t, v in diag if t0 + 1 <= t <= t1][:3]}")
+          f"{[v['DiagFramesInRate'] for t, v in diag if t0 + 1 <= t <= t1][:3]}, the loop's CPU % and p99 tick "
+          f"lateness (ms) {[(v['DiagCpuLoad'], v['DiagTickLateP99']) for t, v in diag if t0 + 1 <= t <= t1][::10]}")
     assert p99 <= allowed, p99
     assert len(shedding) >= 10, f"the flood overloaded the loop in {len(shedding)} TiltDiagC frames only"
     assert during and 0 not in {s for _, s in during}, "OK while shedding"
