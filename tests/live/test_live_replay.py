@@ -1,13 +1,18 @@
 """Real clock, python-can virtual bus: the live daemon against ``tiltcan process``
-on the same log (acceptance 1), output timing (acceptance 3), garbage inputs."""
+on the same log (acceptance 1), garbage inputs.
+
+Output timing is not asserted here: on a shared host a wall-clock bound in the unit
+tier fails with the host's load, not with the code. The schedule's logic (no drift,
+no lost or bunched cycles, overruns counted) is tested with an injected clock in
+``test_scheduler.py``; the periods on this virtual bus are measured by
+``benchmarks/bench_live.py`` and on real SocketCAN by the vcan tier, each against the
+floor of the same run."""
 
 from __future__ import annotations
 
 import copy
 import math
 import random
-import os
-import subprocess
 import sys
 
 import can
@@ -25,7 +30,6 @@ from tiltcan.wire import Codec
 CODEC = Codec()
 ESTIMATE = CODEC.message("TiltEstimate")
 DIAG_A = CODEC.message("TiltDiagA")
-QUIET_HOST_P99_S = 0.0005  # a bare sleep loop keeping its deadlines within 0.5 ms (p99)
 
 
 def _angles(frames: list[can.Message], times: list[float]) -> tuple[np.ndarray, np.ndarray, list[int]]:
@@ -77,73 +81,6 @@ def test_live_outputs_match_process_on_the_same_log(sigmoid_frames) -> None:
     print(f"live vs process: RMS {rms:.4f} deg over {keep.sum()} outputs")
     assert rms < 0.05
     assert live.daemon.pipeline.counters.e2e_errors == 0
-
-
-def _period_stats(times: list[float], nominal: float) -> tuple[float, float]:
-    gaps = np.diff(np.array(times))
-    return float(np.median(gaps)), float(np.percentile(np.abs(gaps - nominal), 99))
-
-
-_NOISE_PROBE = """
-import sys, time
-n, period = int(sys.argv[1]), 0.002
-t0 = time.monotonic(); late = []
-for k in range(1, n + 1):
-    due = t0 + k * period
-    time.sleep(max(0.0, due - time.monotonic()))
-    late.append(time.monotonic() - due)
-late.sort()
-print(late[int(0.99 * (n - 1))])
-"""
-
-
-def _start_noise_probe(seconds: float) -> subprocess.Popen:
-    """A bare absolute-deadline sleep loop in its own process, running alongside the
-    test: its p99 lateness is this host's scheduling noise at the time."""
-    return subprocess.Popen([sys.executable, "-c", _NOISE_PROBE, str(int(seconds / 0.002))],
-                            stdout=subprocess.PIPE, text=True)
-
-
-def test_output_periods_on_the_virtual_bus(sigmoid_frames) -> None:
-    """Acceptance 3 on the virtual bus: every output's median period within 1 % of
-    its cycle time, no drift (mean), and the p99 deviation reported.
-
-    In one process the player, the recorder and the daemon share a GIL and the CPU,
-    so the p99 here measures the harness as much as the daemon: it is asserted
-    loosely (no skipped or bunched cycles), and strictly (10 %) by the vcan tier,
-    where the daemon runs alone against kernel timestamps. A median failure on a
-    host too busy to keep a bare sleep loop on time is reported, not asserted.
-    """
-    frames = copy.deepcopy(sigmoid_frames[: len(sigmoid_frames) // 2])
-    probe = _start_noise_probe(frames[-1].timestamp - frames[0].timestamp)
-    chan = channel_name()
-    outputs = {m.frame_id for m in CODEC.db.messages if m.senders == ["TILTCAN"]}
-    with LiveDaemon(chan) as live, Recorder(chan, outputs) as rec:
-        player = can.Bus(interface="virtual", channel=chan, preserve_timestamps=True)
-        play(player, frames, lead_s=0.1, stamp=True, batch_s=0.002)
-        player.shutdown()
-    noise = float(probe.communicate(timeout=30)[0])
-    by_id: dict[int, list[float]] = {}
-    for m in rec.frames:
-        by_id.setdefault(m.arbitration_id, []).append(m.timestamp)
-    medians_off = []
-    for msg in CODEC.db.messages:
-        if msg.frame_id not in outputs:
-            continue
-        nominal = msg.cycle_time / 1000.0
-        times = by_id[msg.frame_id]
-        median, p99_dev = _period_stats(times, nominal)
-        mean = (times[-1] - times[0]) / (len(times) - 1)
-        print(f"{msg.name}: median {median * 1000:.3f} ms, p99 |dev| {p99_dev * 1000:.3f} ms, mean {mean * 1000:.4f} ms")
-        # absolute deadlines: whatever the jitter, no drift and no lost or extra cycles
-        assert abs(mean - nominal) <= 0.005 * nominal, msg.name
-        assert p99_dev < 0.5 * nominal, msg.name  # nothing skipped, nothing bunched
-        if abs(median - nominal) > 0.01 * nominal:
-            medians_off.append(f"{msg.name} median {median * 1e3:.3f} ms")
-    print(f"host sleep jitter p99 {noise * 1e3:.3f} ms, load {os.getloadavg()[0]:.2f}")
-    if medians_off and noise > QUIET_HOST_P99_S:
-        pytest.skip(f"host too busy to judge the median (bare sleep p99 {noise * 1e3:.2f} ms): {medians_off}")
-    assert not medians_off, medians_off
 
 
 def test_garbage_on_input_ids_is_survived_and_counted(sigmoid_frames) -> None:
