@@ -35,6 +35,11 @@ def test_piped_one_plain_line_per_second():
 def test_errors_are_one_line():
     r = piped(tiltcan("monitor", "--interface", "virtual", "--channel", "x", "--record", "seen.asc"))
     assert r.returncode == 2 and "--record seen.asc: must end in .log" in r.stderr
+    # /proc takes no new files, not even from root: refused at once, before the bus is opened
+    r = piped(tiltcan("monitor", "--interface", "virtual", "--channel", "x", "--duration", "1",
+                      "--record", "/proc/tiltcan-seen.log"))
+    assert r.returncode == 2 and "--record /proc/tiltcan-seen.log: cannot write" in r.stderr, r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1 and "Traceback" not in r.stderr
     r = piped(tiltcan("monitor", "--interface", "nosuchinterface", "--channel", "x", "--duration", "1"))
     assert r.returncode == 1 and "cannot open CAN bus" in r.stderr and "Traceback" not in r.stderr
     assert len(r.stderr.strip().splitlines()) == 1

@@ -38,6 +38,8 @@ def _do_monitor(args: argparse.Namespace) -> int:
         raise ConfigError(f"--duration {args.duration:g}: must be > 0 seconds")
     if args.record is not None and args.record.suffix != ".log":
         raise ConfigError(f"--record {args.record}: must end in .log (candump -L format)")
+    if args.record is not None:
+        _check_writable(args.record)
     monitor = Monitor(settings.bus, duration_s=args.duration, record=args.record,
                       live=False if args.plain else None)
     restore = monitor.install_signal_handlers()
@@ -45,3 +47,18 @@ def _do_monitor(args: argparse.Namespace) -> int:
         return monitor.run()  # BusError when the bus cannot be opened: one line, exit 1
     finally:
         restore()
+
+
+def _check_writable(path: Path) -> None:
+    """Refuse an unwritable --record now: the frames are written from the first one seen,
+    and a monitor left running for hours must not find out only when it stops."""
+    from tiltcan.errors import ConfigError
+
+    existed = path.exists()
+    try:
+        with open(path, "ab"):
+            pass
+    except OSError as exc:
+        raise ConfigError(f"--record {path}: cannot write: {exc.strerror or exc}") from exc
+    if not existed:
+        path.unlink(missing_ok=True)  # created by the probe only; the run creates it again
