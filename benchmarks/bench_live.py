@@ -11,8 +11,8 @@ This VM's run-to-run spread is about +-10 %, so the figure is the median of
 ``--runs`` runs, each with a fresh daemon.
 
 ``--supervision`` runs live supervision (eq. 29) during the run, every 2 s over a 4 s
-window, its fits in the worker process: the output periods and late ticks must not move
-(compare with a run without it; docs/benchmarks.md).
+window, its fits in slices after the ticks (benchmarks/bench_supervision.py compares
+runs with and without it).
 
     .venv/bin/python benchmarks/bench_live.py [--seconds 10] [--runs 3] [--supervision]
 """
@@ -20,6 +20,7 @@ window, its fits in the worker process: the output periods and late ticks must n
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import threading
 import time
@@ -44,14 +45,14 @@ def main() -> int:
     ap.add_argument("--pre-drain-ms", type=float, default=None,
                     help="daemon.pre_drain_ms (default: the setting's default)")
     ap.add_argument("--supervision", action="store_true",
-                    help="live supervision on (interval 2 s, window 4 s), fits in the worker process")
+                    help="live supervision on (interval 2 s, window 4 s)")
     args = ap.parse_args()
     codec = Codec()
     fractions, ok = [], True
     for run in range(1, args.runs + 1):
         print(f"-- run {run} of {args.runs}")
         fraction, code = run_once(codec, args.seconds, args.pre_drain_ms, f"bench-live-{os.getpid()}-{run}",
-                                  args.supervision)
+                                  args.supervision)[:2]
         fractions.append(fraction)
         ok = ok and code == 0
     median = float(np.median(fractions))
@@ -61,8 +62,9 @@ def main() -> int:
 
 
 def run_once(codec: Codec, seconds: float, pre_drain_ms: float | None, channel: str,
-             supervision: bool = False) -> tuple[float, int]:
-    """One run: (the daemon thread's CPU as a fraction of one core, the daemon's exit code)."""
+             supervision: bool = False) -> tuple[float, int, float, int, list[float]]:
+    """One run: (the daemon thread's CPU as a fraction of one core, the daemon's exit code,
+    TiltEstimate's p99 |period - 10 ms| in s, late ticks, each supervision slice's CPU in s)."""
     pot = codec.message("PotAngle").frame_id
     frames = [m for m in iter_frames(simulate("bench", seconds=seconds + 1.0, seed=3)) if m.arbitration_id != pot]
     overrides = {"bus.interface": "virtual", "bus.channel": channel, "daemon.log_level": "warning"}
@@ -73,7 +75,7 @@ def run_once(codec: Codec, seconds: float, pre_drain_ms: float | None, channel: 
                           "supervision.apply_after_s": 1.0})
     settings = load_settings(overrides=overrides)
     daemon = Daemon(settings)
-    busy = _watch_worker(daemon) if supervision else None
+    slices = _time_slices(daemon) if supervision else []
     result: dict[str, int] = {}
     thread = threading.Thread(target=lambda: result.setdefault("code", daemon.run()), name="tiltcan-run")
     thread.start()
@@ -126,40 +128,33 @@ def run_once(codec: Codec, seconds: float, pre_drain_ms: float | None, channel: 
           f"inputs used {c.inputs_used}, e2e errors {c.e2e_errors}, lost {c.frames_lost}; "
           f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} CPUs")
     sup = daemon.pipeline.supervisor
-    if busy:
-        est = np.array([t for cid, t in outputs if cid == codec.message("TiltEstimate").frame_id])
-        gaps, ends = np.diff(est), est[1:]
-        inside = np.zeros(ends.size, dtype=bool)
-        print(f"worker start-up (spawn, imports): {busy[0][1] - busy[0][0]:.2f} s, not counted as a fit")
-        busy = busy[1:]
-        for a, b in busy:
-            inside |= (ends >= a) & (ends <= b + 0.02)
-        for label, sel in (("while a fit runs", inside), ("otherwise", ~inside)):
-            if sel.sum() > 10:
-                print(f"TiltEstimate {label:17s}: p99 |dev| {np.percentile(np.abs(gaps[sel] - 0.01), 99) * 1e3:6.3f} ms, "
-                      f"max {np.max(gaps[sel]) * 1e3:6.2f} ms ({int(sel.sum())} periods, "
-                      f"{sum(b - a for a, b in busy):.2f} s of fits)")
     if sup is not None:
+        cpu = np.array(slices) * 1e3
         print(f"supervision: {sup.windows} windows, {sup.updates} updates, {sup.rejected} rejected, "
-              f"{sup.late} late, {sup.failures} failed; DiagLoopOverrun {c.loop_overruns}")
-    return fraction, result.get("code", 1)
+              f"{sup.late} late, {sup.failures} failed; {len(cpu)} slices, CPU median "
+              f"{np.median(cpu) if len(cpu) else math.nan:.3f} ms, max {cpu.max() if len(cpu) else math.nan:.3f} ms; "
+              f"DiagLoopOverrun {c.loop_overruns}")
+    est = np.array([t for cid, t in outputs if cid == codec.message("TiltEstimate").frame_id])
+    p99 = float(np.percentile(np.abs(np.diff(est) - 0.010), 99)) if est.size > 2 else math.nan
+    return fraction, result.get("code", 1), p99, daemon.scheduler.total_overruns, slices
 
 
-def _watch_worker(daemon: Daemon) -> list[tuple[float, float]]:
-    """Wall-clock intervals during which a supervision job was in the worker (submit -> done)."""
+def _time_slices(daemon: Daemon) -> list[float]:
+    """The thread CPU time of every supervision slice (the supervisor's per-tick call while an
+    update is in progress)."""
     sup = daemon.pipeline.supervisor
-    busy: list[tuple[float, float]] = []
-    executor = sup.executor
-    submit = executor.submit
+    times: list[float] = []
+    on_tick = sup.on_tick
 
-    def timed(fn, *args):
-        t0 = time.time()
-        future = submit(fn, *args)
-        future.add_done_callback(lambda f: busy.append((t0, time.time())))
-        return future
+    def timed(now: float) -> None:
+        busy = sup.busy
+        t0 = time.thread_time()
+        on_tick(now)
+        if busy:
+            times.append(time.thread_time() - t0)
 
-    executor.submit = timed
-    return busy
+    sup.on_tick = timed
+    return times
 
 
 if __name__ == "__main__":

@@ -1,4 +1,4 @@
-"""Supervision inside the pipeline: same outputs in run's worker and process, what
+"""Supervision inside the pipeline: the live daemon gives the outputs of process, what
 TiltParams publishes, reloads, the state file at start, a failing fit."""
 
 from __future__ import annotations
@@ -8,19 +8,24 @@ import math
 
 import pytest
 
-from tiltcan.config import Settings
+from tests.live.fakes import FakeClock, FakeLink
+from tiltcan.config import Settings, load_settings
 from tiltcan.evaluation import decode_outputs
+from tiltcan.live.daemon import Daemon
 from tiltcan.logs.process import run_frames
 from tiltcan.pipeline import Pipeline
 from tiltcan.sim import simulate
 from tiltcan.sim.logwriter import iter_frames
+from tiltcan.supervision import update
 from tiltcan.supervision.params import params_of
 from tiltcan.supervision.state import SavedState
-from tiltcan.supervision.supervisor import SupervisionIO, worker_executor
+from tiltcan.supervision.supervisor import SupervisionIO
+from tiltcan.wire import Codec
 
 from .helpers import rig_params, settings_with
 
 OFF = {"k": 1.4, "l": 0.6, "m": 1.4, "n": 1.0, "damping": 1.4, "inertia": 0.6, "lever": 1.4}
+DIAG_C = Codec().message("TiltDiagC").frame_id  # the live load figures (SNA offline)
 
 
 @pytest.fixture(scope="module")
@@ -30,41 +35,51 @@ def ride():
     off = {k: v * OFF[k] for k, v in truth.items()}
     base = Settings(estimation=settings_with(off))
     sup = dataclasses.replace(base.supervision, enabled=True, window_s=6.0, interval_s=3.0, apply_after_s=1.5)
-    return list(iter_frames(res)), dataclasses.replace(base, supervision=sup), off
+    frames = list(iter_frames(res))
+    for msg in frames[1:]:  # off the 10 ms tick grid: no frame is stamped at a deadline (see below)
+        msg.timestamp += 0.0003
+    return frames, dataclasses.replace(base, supervision=sup), off
 
 
 def _copy(frames):
     return [f.__copy__() for f in frames]
 
 
-def _run(pipeline, frames, wait_for_worker=False):
-    """process's loop; with ``wait_for_worker`` the worker is waited for at each apply
-    point (a worker that keeps up, as in run on an idle core)."""
-    out = []
-    for msg in frames:
-        while pipeline.next_due() <= msg.timestamp:
-            if wait_for_worker:
-                future, at = pipeline.supervisor.pending()
-                if future is not None and pipeline.next_due() >= at:
-                    future.result(timeout=60)
-            out += pipeline.tick(pipeline.next_due())
-        pipeline.feed(msg)
-    return out
+class _ExactClock(FakeClock):
+    """The fake clock with wall = monotonic: frame stamps map back to the log's times exactly."""
+
+    def __init__(self, t0: float) -> None:
+        super().__init__(t0)
+        self.wall_offset = 0.0
+
+    def wall_at(self, t: float) -> float:
+        return t
 
 
-def test_the_worker_process_gives_the_outputs_of_process(ride):
+def test_the_live_daemon_gives_the_outputs_of_process(ride):
+    """`tiltcan run` (the daemon's loop on a fake clock and bus, its first tick at the first
+    frame, as process anchors there) and `tiltcan process` on the same frames: the same
+    output frames, byte for byte, supervision's slices included -- they are counted in work,
+    not time. TiltDiagC's live load figures (CPU, late-tick p99) are SNA offline, so it is left out."""
     frames, settings, _ = ride
     inline = Pipeline(settings)
-    expected = _run(inline, _copy(frames))
-    pool = worker_executor()
-    try:
-        worker = Pipeline(settings, supervision=SupervisionIO(executor=pool))
-        got = _run(worker, _copy(frames), wait_for_worker=True)
-    finally:
-        pool.shutdown()
-    assert inline.supervisor.updates >= 1
-    assert worker.supervisor.updates == inline.supervisor.updates
-    assert worker.supervisor.late == 0
+    expected = [m for m in run_frames(inline, _copy(frames)) if m.arbitration_id != DIAG_C]
+
+    clock = _ExactClock(frames[0].timestamp)
+    link = FakeLink(clock)
+    for msg in _copy(frames):
+        link.schedule(msg.timestamp, msg)
+    live_settings = dataclasses.replace(load_settings(overrides={"bus.interface": "fake", "daemon.log_level": "warning"}),
+                                        estimation=settings.estimation, supervision=settings.supervision)
+    daemon = Daemon(live_settings, clock=clock, bus_factory=link.factory)
+    clock.at(frames[-1].timestamp, daemon.request_stop)
+    assert daemon.run() == 0
+    got = [m for _, m in link.sent if m.arbitration_id != DIAG_C and m.timestamp <= expected[-1].timestamp]
+    sup = daemon.pipeline.supervisor
+    assert inline.supervisor.updates >= 1 and inline.supervisor.slices > 100
+    assert (sup.updates, sup.slices, sup.late) == (inline.supervisor.updates, inline.supervisor.slices,
+                                                   inline.supervisor.late)
+    assert daemon.scheduler.total_overruns == 0
     assert len(got) == len(expected)
     assert all(a.arbitration_id == b.arbitration_id and a.data == b.data and a.timestamp == b.timestamp
                for a, b in zip(got, expected))
@@ -112,19 +127,27 @@ def test_a_saved_set_is_resumed_only_from_the_same_configured_set(ride):
     assert params_of(q.bank.settings) == off and q.supervisor.updates == 0
 
 
-def test_a_failing_fit_keeps_the_outputs_and_the_last_good_set(ride, caplog):
+def test_a_failing_fit_keeps_the_outputs_and_the_last_good_set(ride, caplog, monkeypatch):
     frames, settings, off = ride
 
-    class Broken:
-        def submit(self, fn, *args):
-            raise RuntimeError("worker cannot start")
+    def broken(job):
+        yield from ()
+        raise RuntimeError("the fit broke")
 
-        def shutdown(self, wait=True, *, cancel_futures=False):
-            pass
-
-    p = Pipeline(settings, supervision=SupervisionIO(executor=Broken()))
+    monkeypatch.setattr(update, "steps", broken)
+    p = Pipeline(settings)
     series, _ = decode_outputs(run_frames(p, _copy(frames)))
     assert p.supervisor.failures >= 3 and p.supervisor.updates == 0
     assert params_of(p.bank.settings) == off
     assert len(series["TiltAngle"].t) > 1900  # 20 s of 10 ms frames, none lost to the failures
     assert any("keeping the last good parameters" in r.message for r in caplog.records)
+
+
+def test_switching_supervision_off_publishes_sna_again(ride):
+    frames, settings, _ = ride
+    p = Pipeline(settings)
+    list(run_frames(p, _copy(frames)))
+    assert math.isfinite(p.bank.estimates().supervision_cost)
+    p.reload(dataclasses.replace(settings, supervision=dataclasses.replace(settings.supervision, enabled=False)))
+    est = p.bank.estimates()
+    assert p.supervisor is None and math.isnan(est.supervision_cost) and est.supervision_updates == 0

@@ -1,12 +1,14 @@
 """Live supervision and SIGHUP parameter reload in `tiltcan run` on real SocketCAN.
 
-One daemon run, 40 % off parameters, two live replays of the same simulated ride:
-the first with supervision off, then SIGHUP switches it on (config changed), the second
-with its fits running in the worker process. Then SIGHUP with a changed params file,
-then with an invalid one. Asserted from candump's recording: DiagLoopOverrun and
-TiltEstimate's period p99 show no gross failure with supervision running (the one-CPU
-guest's figures are in the tests), updates are published in TiltParams, the params file
-takes effect."""
+One daemon run (as the unit starts it: SCHED_FIFO 10), 40 % off parameters, the same
+simulated ride replayed four times, supervision on, off, on, off (SIGHUP with a changed
+config between replays; each "on" starts again from the 40 % off set, so its fits are
+accepted and applied during the replay). A bare `cangen -g 10` runs beside every replay:
+the guest's own timing floor in the same phase. Then SIGHUP with a changed params file,
+then with an invalid one. Asserted from candump's recording: with supervision running,
+DiagLoopOverrun and TiltEstimate's period p99 do not move beyond the guest's own noise in
+the same run (the floor's spread across the replays; no late tick at all when the host is
+quiet); updates are published in TiltParams; the params file takes effect."""
 
 from __future__ import annotations
 
@@ -27,10 +29,12 @@ pytestmark = [pytest.mark.vcan, pytest.mark.timeout(900)]
 TILTCAN = Path(sys.executable).parent / "tiltcan"
 EST, DIAG_A, PARAMS_A, PARAMS_C, FLOOR = 0x200, 0x220, 0x230, 0x232, 0x7B0
 SNA24 = 16777.2  # SupervisionCost's raw 0xFFFFFF (SNA) as cantools decodes it, deg/s
-QUIET_FLOOR_S = 0.002  # cangen -g 10's p99 |deviation| in a guest whose host is not overloaded
 OFF = {"k": 1.4, "l": 0.6, "m": 1.4, "n": 1.0, "damping": 1.4, "inertia": 0.6, "lever": 1.4}
 NEW_K = 0.0275
 SUPERVISION = "[supervision]\nenabled = {on}\nwindow_s = 8.0\ninterval_s = 4.0\napply_after_s = 2.0\n"
+PHASES = ("on", "off", "on", "off")  # replay i (1-based) runs with supervision PHASES[i - 1]
+SKIP_S = 2.0  # the first seconds of each replay are not scored (canplayer's start, the reload)
+LATE_S = 0.005  # daemon.overrun_ms: a period longer than 10 + 5 ms is a late tick
 
 
 def _params_toml(p: dict[str, float]) -> str:
@@ -59,23 +63,26 @@ def run(can_env, shared):
     (shared / "bad.toml").write_text(_params_toml(off).replace(f"k = {off['k']!r}", "k = 'fast'"))
     (shared / "sup-off.toml").write_text(SUPERVISION.format(on="false"))
     (shared / "sup-on.toml").write_text(SUPERVISION.format(on="true"))
+    phases = "".join(f"""
+        cp {shared}/sup-{on}.toml "$RECDIR/config.toml"; kill -HUP $DAEMON
+        frames_of 200 50 20
+        cangen "$CAN" -g 10 -I 7B0 -L 8 -D i -n 2300 & FL=$!
+        mark play{i}
+        canplayer -I "$RECDIR/ride.log" "$CAN=vcan0"
+        mark played{i}
+        wait $FL || true
+    """ for i, on in enumerate(PHASES, 1))
     # params, config and state in the guest's tmpfs: a hostfs write stalls the UML kernel
     job = can_env.run(COMMON + f"""
-        cp {shared}/off.toml "$RECDIR/params.toml"; cp {shared}/sup-off.toml "$RECDIR/config.toml"
+        DAEMON_PRIO="chrt -f 10"
+        cp {shared}/off.toml "$RECDIR/params.toml"; cp {shared}/sup-on.toml "$RECDIR/config.toml"
+        # the replayed log in the guest's tmpfs: a first read through hostfs would stall the whole
+        # guest (the UML kernel waits for the host) during the first replay only
+        cp {log} "$RECDIR/ride.log"
         start_daemon --config "$RECDIR/config.toml" --params "$RECDIR/params.toml" --state "$RECDIR/state.json"
         rec
-        mark floor
-        cangen "$CAN" -g 10 -I 7B0 -L 8 -D i -n 500
-        mark floor_end
-        mark play1
-        canplayer -I {log} "$CAN=vcan0"
-        mark played1
-        cp {shared}/sup-on.toml "$RECDIR/config.toml"; kill -HUP $DAEMON
-        frames_of 200 200 20
-        mark play2
-        canplayer -I {log} "$CAN=vcan0"
-        mark played2
-        frames_of 200 100 20
+        {phases}
+        frames_of 200 20 20
         cp {shared}/new.toml "$RECDIR/params.toml"; mark hup; kill -HUP $DAEMON
         frames_of 230 20 20
         mark hup_end
@@ -85,7 +92,7 @@ def run(can_env, shared):
         rec_stop
         sigterm_daemon
         cp "$RECDIR/state.json" "$JOB/state.json" || true
-    """, timeout=700, name="supervision")
+    """, timeout=800, name="supervision")
     job.check()
     return job, off
 
@@ -99,81 +106,101 @@ def _signal(db, rec, can_id, name, t0=-math.inf, t1=math.inf):
     return [(f.t, msg.decode(f.data, decode_choices=False)[name]) for f in rec if f.can_id == can_id and t0 <= f.t <= t1]
 
 
-def _p99(rec, t0, t1, can_id=EST) -> float:
-    ts = np.array([f.t for f in rec if f.can_id == can_id and t0 <= f.t <= t1])
-    return float(np.percentile(np.diff(ts), 99))
+def _times(rec, can_id, t0, t1) -> np.ndarray:
+    return np.array([f.t for f in rec if f.can_id == can_id and t0 <= f.t <= t1])
 
 
-def _floor(job, rec) -> float:
-    """The guest's own scheduling floor in this run: p99 |deviation| of cangen -g 10's gaps."""
+def _late_periods(ts: np.ndarray) -> list[tuple[float, float]]:
+    """(start, end) of every period longer than 10 ms + LATE_S."""
+    gaps = np.diff(ts)
+    return [(float(ts[i]), float(ts[i + 1])) for i in np.flatnonzero(gaps > 0.010 + LATE_S)]
+
+
+def _phase(job, rec, db, i: int) -> dict:
+    """Replay i's figures: the daemon's (DiagLoopOverrun, TiltEstimate periods) and the floor's."""
     ev = _events(job)
-    ts = np.array([f.t for f in rec if f.can_id == FLOOR and ev["floor"] <= f.t <= ev["floor_end"]])
-    return float(np.percentile(np.abs(np.diff(ts) - 0.010), 99))
+    t0, t1 = ev[f"play{i}"] + SKIP_S, ev[f"played{i}"]
+    est, floor = _times(rec, EST, t0, t1), _times(rec, FLOOR, t0, t1)
+    assert len(est) > 1000 and len(floor) > 1000, (i, len(est), len(floor))
+    overruns = [v for _, v in _signal(db, rec, DIAG_A, "DiagLoopOverrun", t0, t1)]
+    floor_late = _late_periods(floor)
+    late = _late_periods(est)
+    # a late output period overlapping one of the floor's: the whole guest was held up (the host)
+    shared = [p for p in late if any(a < p[1] + 0.005 and p[0] - 0.005 < b for a, b in floor_late)]
+    return {"on": PHASES[i - 1] == "on", "overruns": int(overruns[-1] - overruns[0]),
+            "p99": float(np.percentile(np.diff(est), 99)), "floor_p99": float(np.percentile(np.diff(floor), 99)),
+            "late": len(late), "late_alone": len(late) - len(shared), "floor_late": len(floor_late)}
 
 
-def _overruns_during(db, rec, t0, t1) -> int:
-    values = [v for _, v in _signal(db, rec, DIAG_A, "DiagLoopOverrun", t0, t1)]
-    return int(values[-1] - values[0])
-
-
-def test_loop_overrun_supervision_adds_none(run):
-    """DiagLoopOverrun does not grow grossly while supervision runs. With the host overloaded the
-    guest itself misses deadlines by tens of ms (floor p99 |dev| 10-43 ms seen at host load
-    8-10, both replays counting 120-520 late ticks in either order): then only a gross
-    failure is detectable -- fits holding up the loop would make nearly every one of the
-    replay's ~2,300 ticks late."""
+@pytest.fixture(scope="module")
+def phases(run):
     job, _ = run
-    ev = _events(job)
     db = fr.database()
     rec = fr.read_log(job.dir / "rec.log")
-    floor = _floor(job, rec)
-    without = _overruns_during(db, rec, ev["play1"] + 2.0, ev["played1"])
-    with_sup = _overruns_during(db, rec, ev["play2"] + 2.0, ev["played2"])
-    print(f"guest floor p99 |dev| {floor * 1e3:.2f} ms; DiagLoopOverrun +{without} without supervision, "
-          f"+{with_sup} with it")
-    # Not the issue's "stays 0": on a quiet host one run gave 4 without and 3 with, another
-    # 2 without and 28 with (not explained yet; a guess: the worker process's start-up,
-    # reading its modules through hostfs, stalls the one-CPU UML kernel, loop included). Held here: no gross failure -- fits in
-    # the loop would make nearly every one of the replay's ~2,300 ticks late.
-    assert with_sup <= 3 * without + 50, (with_sup, without, floor)
+    out = [_phase(job, rec, db, i) for i in range(1, len(PHASES) + 1)]
+    for i, p in enumerate(out, 1):
+        print(f"replay {i} supervision {'on ' if p['on'] else 'off'}: DiagLoopOverrun +{p['overruns']}, "
+              f"TiltEstimate p99 {p['p99'] * 1e3:.2f} ms, late periods {p['late']} ({p['late_alone']} not "
+              f"shared with the floor); floor p99 {p['floor_p99'] * 1e3:.2f} ms, late periods {p['floor_late']}")
+    return out
 
 
-def test_estimate_period_p99_does_not_move_while_supervision_runs(run, can_env):
-    job, _ = run
-    ev = _events(job)
-    rec = fr.read_log(job.dir / "rec.log")
-    # the first 2 s of each replay skipped (canplayer's start); the rest of both replays compared
-    without = _p99(rec, ev["play1"] + 2.0, ev["played1"])
-    with_sup = _p99(rec, ev["play2"] + 2.0, ev["played2"])
-    floor = _floor(job, rec)
-    print(f"TiltEstimate period p99: {without * 1e3:.2f} ms without supervision, {with_sup * 1e3:.2f} ms with it; "
-          f"guest floor p99 |dev| {floor * 1e3:.2f} ms")
-    if floor < QUIET_FLOOR_S and can_env.name == "native":
-        assert abs(with_sup - 0.010) <= 0.10 * 0.010, with_sup
-        assert with_sup <= without + 0.001, (with_sup, without, floor)
-    else:
-        # In the UML guest, even on a quiet host, one run gave p99 20.6 ms with supervision (see the
-        # overrun test); the issue's "p99 does not move" is not shown in the guest.
-        # overloaded host: the guest's own p99 moved between 20 and 150 ms from one replay to
-        # the next in this session, in either order. Detectable then: no tick held up for
-        # a fit's duration (0.1-0.5 s of CPU, paced over up to 2 s), which a fit in the loop
-        # (or holding the GIL) would cause at every update.
-        assert with_sup < 0.25, (with_sup, without, floor)
+def _mean(phases: list[dict], on: bool, key: str) -> float:
+    return float(np.mean([p[key] for p in phases if p["on"] == on]))
+
+
+def _spread(phases: list[dict], key: str) -> float:
+    """The guest's own noise in this run: how far the floor's figure moved between replays."""
+    values = [p[key] for p in phases]
+    return float(max(values) - min(values))
+
+
+def test_loop_overrun_supervision_adds_none(phases):
+    """DiagLoopOverrun per replay with supervision running is no more than without it in the
+    same run, beyond the guest's own noise: the spread of the floor's late periods across
+    the replays. On a quiet host (the floor never late) it must be 0.
+
+    Not 0 in general: the guest's baseline is not. A bare `cangen -g 10` beside the daemon
+    misses its 10 ms by more than 5 ms about as often as the daemon does (the host holds
+    the whole one-CPU guest up): with other sessions busy on the host, 14-54 late periods
+    per 23 s replay, with or without supervision (docs/benchmarks.md). The worker process
+    this replaced showed as 2 -> 28 late ticks on a quiet host, which this bound fails."""
+    on, off = _mean(phases, True, "overruns"), _mean(phases, False, "overruns")
+    noise = _spread(phases, "floor_late")
+    print(f"DiagLoopOverrun per replay: {on:.1f} with supervision, {off:.1f} without; the floor's late "
+          f"periods spread over {noise:.0f} between replays")
+    assert on <= off + noise, (on, off, noise, phases)
+    if max(p["floor_late"] for p in phases) == 0:  # a quiet host: the guest kept time throughout
+        assert all(p["overruns"] == 0 for p in phases if p["on"]), phases
+
+
+def test_estimate_period_p99_does_not_move_while_supervision_runs(phases):
+    """TiltEstimate's period p99 with supervision (mean of the "on" replays) is within the
+    guest's own noise of its p99 without (mean of the "off" ones): the spread of the floor's
+    p99 across the replays, plus 0.5 ms."""
+    p99_on, p99_off = _mean(phases, True, "p99"), _mean(phases, False, "p99")
+    noise = _spread(phases, "floor_p99")
+    print(f"TiltEstimate period p99: {p99_on * 1e3:.2f} ms with supervision, {p99_off * 1e3:.2f} ms without; "
+          f"the floor's p99 spread over {noise * 1e3:.2f} ms between replays")
+    assert abs(p99_on - p99_off) <= noise + 0.0005, (p99_on, p99_off, noise)
 
 
 def test_updates_are_published_and_persisted(run):
+    """Replay 2 (off): SupervisionCost SNA. Replay 3 (on again, from the params file's set):
+    updates counted, the cost published, ParamK moved from the 40 % off start, and the
+    state file holds the last published set (replay 4 is off: nothing rewrites it)."""
     job, off = run
     ev = _events(job)
     db = fr.database()
     rec = fr.read_log(job.dir / "rec.log")
-    cost1 = _signal(db, rec, PARAMS_C, "SupervisionCost", ev["play1"], ev["played1"])
-    assert cost1 and all(v >= SNA24 for _, v in cost1), cost1[:3]  # SNA while supervision is off
-    updates = _signal(db, rec, PARAMS_C, "SupervisionUpdates", ev["play2"], ev["hup"])
+    cost_off = _signal(db, rec, PARAMS_C, "SupervisionCost", ev["play2"], ev["played2"])
+    assert cost_off and all(v >= SNA24 for _, v in cost_off), cost_off[:3]  # SNA while supervision is off
+    updates = _signal(db, rec, PARAMS_C, "SupervisionUpdates", ev["play3"], ev["played3"])
     assert updates[-1][1] >= 1, updates[-5:]
-    cost2 = [v for _, v in _signal(db, rec, PARAMS_C, "SupervisionCost", ev["played2"] - 1.0, ev["hup"])]
-    assert all(isinstance(v, float) and 0.0 < v < 50.0 for v in cost2), cost2[:3]
-    k = _signal(db, rec, PARAMS_A, "ParamK", ev["played2"] - 1.0, ev["hup"])
-    assert all(abs(v - off["k"]) > 1e-3 for _, v in k), k[:3]  # moved from the 40 % off start
+    cost_on = [v for _, v in _signal(db, rec, PARAMS_C, "SupervisionCost", ev["played3"] - 1.0, ev["played3"])]
+    assert cost_on and all(isinstance(v, float) and 0.0 < v < 50.0 for v in cost_on), cost_on[:3]
+    k = _signal(db, rec, PARAMS_A, "ParamK", ev["played3"] - 1.0, ev["played3"])
+    assert k and all(abs(v - off["k"]) > 1e-3 for _, v in k), k[:3]  # moved from the 40 % off start
     state = json.loads((job.dir / "state.json").read_text())
     assert state["updates"] >= 1 and state["params"]["k"] == pytest.approx(k[-1][1], abs=1e-6)
 
@@ -190,3 +217,4 @@ def test_sighup_applies_a_changed_params_file_and_keeps_it_on_a_bad_one(run):
     err = job.text("run.err")
     failed = [line for line in err.splitlines() if "reload failed" in line]
     assert len(failed) == 1 and "params.toml" in failed[0] and "estimation.alg3.k" in failed[0], failed
+

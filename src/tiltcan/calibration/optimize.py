@@ -40,14 +40,17 @@ scaled by ``dp`` so that parameters of different magnitude weigh alike:
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Generator, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 Cost = Callable[[NDArray[np.float64]], "float | NDArray[np.float64]"]
 Residuals = Callable[[NDArray[np.float64]], NDArray[np.float64]]
+# ask/tell: yields batches of points (m, n), is sent their costs (m,), returns its result
+Steps = Generator[NDArray[np.float64], NDArray[np.float64], Any]
 
 SINGULAR_CONDITION = 1e10  # a scaled Hessian with cond above this is treated as singular
 
@@ -136,13 +139,18 @@ def fd_derivatives(
 
     A variable within ``2 dp`` of its upper bound steps backwards. Returns (F, g, H, evaluations).
     """
+    return drive(fd_steps(x, dp, upper), cost)
+
+
+def fd_steps(x: ArrayLike, dp: ArrayLike, upper: ArrayLike | None = None) -> Steps:
+    """:func:`fd_derivatives` as an ask/tell generator: yields the stencil's points, is sent their costs."""
     xv = np.asarray(x, dtype=float).ravel()
     n = xv.size
     step = np.broadcast_to(np.asarray(dp, dtype=float), (n,))
     hi = np.full(n, np.inf) if upper is None else np.broadcast_to(np.asarray(upper, dtype=float), (n,))
     sign = np.where(xv + 2.0 * step > hi, -1.0, 1.0)
     pts, pairs = _stencil(xv, sign * step)
-    f = evaluate(cost, pts)
+    f = yield pts
     f0, fj = f[0], f[1 : 1 + n]
     fjk = {pair: f[1 + n + i] for i, pair in enumerate(pairs)}
     g = np.empty(n)
@@ -154,6 +162,17 @@ def fd_derivatives(
         for k in range(j + 1, n):
             hess[j, k] = hess[k, j] = sign[j] * sign[k] * (fjk[(j, k)] - fj[j] - fj[k] + f0)  # eq. 26-28
     return float(f0), g, hess, len(pts)
+
+
+def drive(steps: Steps, cost: Cost) -> Any:
+    """Runs an ask/tell generator to its end, each batch of points evaluated by ``cost``
+    (:func:`evaluate`); returns the generator's result."""
+    try:
+        points = next(steps)
+        while True:
+            points = steps.send(evaluate(cost, points))
+    except StopIteration as stop:
+        return stop.value
 
 
 def _condition(hess: NDArray) -> float:
@@ -203,6 +222,30 @@ def newton_fd(
     per parameter (default 1e-3 |p0|, at least 1e-6); the iteration works in ``z = x / dp``,
     so ``radius`` (the initial trust radius) and ``xtol`` are in units of ``dp``.
     """
+    return drive(newton_steps(p0, lower, upper, h=h, dp=dp, max_iter=max_iter, tol=tol, xtol=xtol,
+                              gtol=gtol, radius=radius, max_radius=max_radius), cost)
+
+
+def newton_steps(
+    p0: ArrayLike,
+    lower: ArrayLike | None = None,
+    upper: ArrayLike | None = None,
+    *,
+    h: float = 1.0,
+    dp: ArrayLike | None = None,
+    max_iter: int = 50,
+    tol: float = 1e-9,
+    xtol: float = 1e-3,
+    gtol: float = 1e-10,
+    radius: float = 1e3,
+    max_radius: float = 1e6,
+) -> Steps:
+    """:func:`newton_fd` as an ask/tell generator: it yields each batch of points (shape
+    (m, n)) whose costs it needs and is sent them (shape (m,), non-finite as +inf, as
+    :func:`evaluate` gives); its return value (``StopIteration.value``) is the
+    :class:`OptimResult`. The caller decides when each batch is evaluated (live
+    supervision spreads them over the output ticks), never what is computed.
+    """
     if not (0.0 < h <= 1.0):
         raise ValueError(f"optimize: h must be in (0, 1], got {h!r}")
     if max_iter < 1:
@@ -213,7 +256,7 @@ def newton_fd(
         raise ValueError("optimize: every dp must be > 0")
     mu = 0.0
     evals = 0
-    f, g, hess, k = fd_derivatives(cost, x, scale, lo, hi)
+    f, g, hess, k = yield from fd_steps(x, scale, hi)
     evals += k
     f_init = f
     history = [f]
@@ -239,7 +282,7 @@ def newton_fd(
             reason, converged = "predicted decrease below tol", True
             break
         trials = np.array([np.clip(x + a * s * scale, lo, hi) for a in (1.0, 0.5, 0.25, 0.125)])
-        ft = evaluate(cost, trials)
+        ft = yield trials
         evals += len(trials)
         best = int(np.argmin(ft))
         if not ft[best] < f:
@@ -264,7 +307,7 @@ def newton_fd(
             radius = max(float(np.linalg.norm(dz)), 1e-9)
         f_old = f
         x = x_new
-        f, g, hess, k = fd_derivatives(cost, x, scale, lo, hi)
+        f, g, hess, k = yield from fd_steps(x, scale, hi)
         evals += k
         history.append(f)
         if abs(f_old - f) <= tol * abs(f) or float(np.linalg.norm(dz)) <= xtol:

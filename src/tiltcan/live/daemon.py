@@ -57,7 +57,6 @@ class Daemon:
         bus_factory: BusFactory = default_factory,
         notifier: Notifier | None = None,
         state_path: Path | None = None,
-        supervision_executor: Any = None,
     ) -> None:
         # No WATCHDOG=1 before READY=1: systemd activates the watchdog once start-up is
         # complete, but an early ping arms it at once, and the rest of start-up (imports,
@@ -66,8 +65,8 @@ class Daemon:
         self.notifier = notifier or Notifier()
         from tiltcan.live.supervision import live_io
 
-        # live supervision's fits run in a worker process, its state is saved by a thread
-        supervision_io, self._state_saver = live_io(state_path, supervision_executor)
+        # live supervision's state is saved by a thread (its fits run in slices after the ticks)
+        supervision_io, self._state_saver = live_io(state_path)
         if pipeline is None:
             from tiltcan.pipeline import Pipeline
 
@@ -125,7 +124,6 @@ class Daemon:
         Returns 0 after SIGTERM/SIGINT or :meth:`request_stop`, 1 after a persistent failure.
         """
         self.bus.open()
-        self._start_worker()
         # Everything built so far (modules, the DBC, settings) lives as long as the process:
         # freezing it keeps the collector's full passes off it, so none of them pauses a
         # tick for as long as a full pass over everything takes (17 ms for the ~50,000
@@ -174,12 +172,6 @@ class Daemon:
         if code == 0:
             log.info("stopped")
         return code
-
-    def _start_worker(self) -> None:
-        """Live supervision's worker process starts now (and imports) at nice 19, not at the first update."""
-        supervisor = getattr(self.pipeline, "supervisor", None)
-        if supervisor is not None and hasattr(supervisor.executor, "start"):
-            supervisor.executor.start()
 
     def _turn(self) -> None:
         self._send(self.scheduler.step(self._drain))  # each frame sent as soon as it is encoded
@@ -312,7 +304,6 @@ class Daemon:
         if ids != self.input_ids:
             self.input_ids = ids
             self.bus.set_input_ids(ids)
-        self._start_worker()  # supervision switched on by this reload
         self.counters.reloads += 1
         log.info("reloaded configuration")
         self.notifier.ready(status_line(self))

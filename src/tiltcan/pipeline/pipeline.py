@@ -231,25 +231,26 @@ class Pipeline:
     def tick_iter(self, now: float) -> Iterator[can.Message]:
         """:meth:`tick`, encoding each frame only when the caller takes it: the live loop
         sends TiltEstimate before the frames due with it are encoded. The schedule, the
-        status and the snapshot of the estimates are taken here, at once."""
+        status and the snapshot of the estimates are taken here, at once; live supervision's
+        slice runs once the caller has taken the last frame (after they are sent)."""
         self.schedule.start(now)
         due = self.schedule.take_due(now)
         if not due:
             return iter(())
-        if self.supervisor is not None:
-            self.supervisor.on_tick(now)  # takes a window, or applies a finished update
         est = self.bank.estimates()
         self._update_status(max(t for t, _ in due), est)
         if self.bank.take_asin_saturated():
             self._asin_latched = True
-        return self._encode_due(due, est)
+        return self._encode_due(due, est, now)
 
-    def _encode_due(self, due: list[tuple[float, str]], est: Estimates) -> Iterator[can.Message]:
+    def _encode_due(self, due: list[tuple[float, str]], est: Estimates, now: float) -> Iterator[can.Message]:
         encode, builders, counters = self.codec.encode, self._builders, self.counters
         for t_due, name in due:
             msg = encode(name, builders[name](est), t_due)
             counters.frames_out += 1
             yield msg
+        if self.supervisor is not None:
+            self.supervisor.on_tick(now)  # one slice of an update, a window, or a finished update applied
 
     def _missing(self, now: float) -> frozenset[str]:
         return self.inputs.missing(now, self.schedule.started if self.schedule.started is not None else now)

@@ -58,8 +58,8 @@ class SupervisionSettings:
     )
     apply_after_s: float = setting(
         2.0, unit="s", min=0.0, max=3600.0,
-        doc="an update takes effect at the first tick this long after its window ends, in run and "
-            "process alike (run's worker must finish by then, else it applies when ready)",
+        doc="an update takes effect at the first tick this long after its window ends at which its "
+            "slices are done, in run and process alike",
     )
     warmup_s: float = setting(
         1.5, unit="s", min=0.0, max=60.0,
@@ -82,6 +82,12 @@ class SupervisionSettings:
     fit_alg3: bool = setting(True, doc="adapt Algorithm 3's K, L, M, N (eq. 30)")
     fit_model: bool = setting(True, doc="adapt estimation.pendulum damping and inertia (the gyro-driven model)")
     fit_lever: bool = setting(True, doc="adapt estimation.pendulum lever too (needs angular acceleration)")
+    slice_samples: int = setting(
+        20000, unit="", min=1, max=10_000_000,
+        doc="work per output tick: the update's cost rows over at most this many window samples "
+            "(rows x pendulum samples, at least one row), run after the tick's frames are sent; "
+            "counted in work, not time, so run and process give the same outputs",
+    )
     max_iterations: int = setting(20, unit="", min=1, max=200, doc="optimiser iterations per update")
     bounds: SupervisionBounds = field(default_factory=SupervisionBounds)
 

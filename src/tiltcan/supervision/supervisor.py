@@ -1,28 +1,28 @@
-"""The pipeline's side of live supervision: when to take a window, when to apply a result.
+"""The pipeline's side of live supervision: when to take a window, when each slice of
+its fit runs, when to apply a result.
 
-No threads and no clocks here: :meth:`Supervisor.on_tick` is called by the pipeline at
-each output tick with the pipeline's time. Every ``interval_s`` (the first once a
-whole window exists) it snapshots the last ``window_s`` and hands an
-:class:`~tiltcan.supervision.update.Job` to an executor. The result is applied at a
-deterministic point: the first tick at or after the snapshot's time + ``apply_after_s``.
-
-- ``tiltcan process`` uses :class:`InlineExecutor`: the job is computed at the tick that
-  took the snapshot and held until its apply point.
-- ``tiltcan run`` uses a worker process (:func:`worker_executor`, lowest CPU priority; no
-  shared GIL, so the fixed-rate loop is never held up by a fit). A result the worker
-  finishes before its apply point (a fit takes ~0.2-0.5 s of CPU here, paced to a
-  quarter of a CPU; the default delay is 2 s) is applied at exactly the same tick as
-  in ``process``, so both give the same outputs for the same frames. One finished later is applied at the first tick after
-  it is ready, and counted in ``late``.
+No threads, no processes and no clocks here: :meth:`Supervisor.on_tick` is called by the
+pipeline after each output tick's frames are sent, with the pipeline's time. Every
+``interval_s`` (the first once a whole window exists) it snapshots the last ``window_s``;
+the update (:func:`tiltcan.supervision.update.steps`, an ask/tell generator) then advances
+by one **slice per tick**: either the cost rows of at most ``slice_samples`` window samples
+(rows x pendulum samples, at least one row) or one step of the optimiser between two
+batches of points. The slice is counted in work, not time, so ``tiltcan run`` and
+``tiltcan process`` run the same slices at the same ticks and give the same outputs;
+and it runs after the tick's frames are sent, so it never precedes a deadline, and the
+CPU is idle between ticks as without supervision (a slice is ~1 ms on this machine,
+docs/benchmarks.md). The result is applied at the first tick at or after the snapshot's
+time + ``apply_after_s`` at which it is finished (one finished later counts in ``late``).
 """
 
 from __future__ import annotations
 
 import logging
 import math
-from concurrent.futures import Future
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, Callable, Protocol
+from typing import TYPE_CHECKING, Any, Callable
+
+import numpy as np
 
 from tiltcan.supervision.params import Params, params_of, with_params
 from tiltcan.supervision.settings import SupervisionSettings
@@ -30,138 +30,129 @@ from tiltcan.supervision.state import SavedState
 from tiltcan.supervision.window import Recorder
 
 if TYPE_CHECKING:
-    from tiltcan.config import Settings
-    from tiltcan.supervision.update import Outcome
+    from tiltcan.supervision.update import Outcome, Steps
     from tiltcan.estimation import EstimatorBank
     from tiltcan.estimation.settings import EstimationSettings
 
 log = logging.getLogger(__name__)
 
 
-class Executor(Protocol):
-    def submit(self, fn: Callable[..., Any], /, *args: Any) -> Future: ...
-
-    def shutdown(self, wait: bool = True, *, cancel_futures: bool = False) -> None: ...
-
-
-class InlineExecutor:
-    """Runs the job at once in the caller (deterministic: ``tiltcan process``, tests)."""
-
-    def submit(self, fn: Callable[..., Any], /, *args: Any) -> Future:
-        f: Future = Future()
-        try:
-            f.set_result(fn(*args))
-        except Exception as exc:  # handed to the caller through the future, as a pool would
-            f.set_exception(exc)
-        return f
-
-    def shutdown(self, wait: bool = True, *, cancel_futures: bool = False) -> None:
-        return None
-
-
-def worker_executor() -> Executor:
-    """One worker process (spawned, not forked: the daemon's state stays its own) at nice 19."""
-    import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor
-
-    from tiltcan.supervision.worker import lowest_priority
-
-    return ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn"),
-                               initializer=lowest_priority)
-
-
 class Supervisor:
-    """Owns the window recorder (attached to the bank), the last good set and the pending candidates."""
+    """Owns the window recorder (attached to the bank), the last good set, the update in
+    progress and the pending candidates."""
 
     def __init__(
         self,
         settings: SupervisionSettings,
         params: Params,
         apply: Callable[[Params], None],
-        executor: Executor | None = None,
         on_update: Callable[[SavedState], None] | None = None,
         base: Params | None = None,
         updates: int = 0,
     ) -> None:
+        # scipy and the optimiser, imported while the pipeline is built (start-up), never at a tick
+        from tiltcan.supervision import update
+
+        self._update = update
         self.settings = settings
         self.recorder = Recorder(settings.window_s + settings.interval_s + 1.0)
         self.params = dict(params)
         self.base = dict(base if base is not None else params)
         self._apply = apply
-        self.executor = executor or InlineExecutor()
         self._on_update = on_update
         self.candidates: dict[str, Params] = {}
         self.updates = updates
         self.cost = math.nan  # eq. 29 of Algorithm 3 (or the model) on the latest fresh data, deg/s
         self.costs: dict[str, float] = {}
         self.windows = self.rejected = self.failures = 0
+        self.slices = 0  # slices run since start (each one tick's share of an update)
         self.last: Outcome | None = None
-        self._future: Future | None = None
-        self._apply_at = math.inf
-        self.late = 0  # results the worker finished after their apply point
-        self._late_counted = False
+        self.late = 0  # results finished after their apply point
+        self.bank: EstimatorBank | None = None  # published into (SupervisionCost, SupervisionUpdates)
         self._next: float | None = None
         self._prev_end = -math.inf
-        self.bank: EstimatorBank | None = None  # published into (SupervisionCost, SupervisionUpdates)
+        self._drop()
+
+    def _drop(self) -> None:
+        self._steps: Steps | None = None  # the update in progress
+        self._request: tuple[Any, np.ndarray] | None = None  # its cost and the points it asked for
+        self._costs = np.empty(0)
+        self._row = 0
+        self._rows = 1  # rows per slice for this window
+        self._result: Outcome | None = None  # finished, waiting for its apply point
+        self._apply_at = math.inf
 
     def reset(self, params: Params) -> None:
         """New configured parameters (SIGHUP with a changed params file): start over from them."""
         self.params = dict(params)
         self.base = dict(params)
         self.candidates = {}
-        self._future = None  # a result still being computed is for the old set: dropped
-        self._apply_at = math.inf
+        self._drop()  # an update still in progress is for the old set: dropped
         self._prev_end = -math.inf
 
-    def pending(self) -> tuple[Future | None, float]:
-        """The job in flight (or None) and the time from which its result is applied."""
-        return self._future, self._apply_at
+    @property
+    def busy(self) -> bool:
+        """An update is in progress (its slices are still running)."""
+        return self._steps is not None
+
 
     def on_tick(self, now: float) -> None:
+        """After a tick's frames: apply a finished result, take a window, or run one slice."""
         s = self.settings
         if self._next is None:
             self._next = now + s.window_s
-        if now >= self._apply_at:
-            self._collect(now)
-        if self._future is None and now >= self._next:
+        if self._result is not None:
+            if now >= self._apply_at:
+                self._collect(self._result)
+            return
+        if self._steps is not None:
+            self._slice(now)
+            return
+        if now >= self._next:
             while self._next <= now:
                 self._next += s.interval_s
-            # imported here: scipy and the optimiser only for a pipeline that supervises
-            from tiltcan.supervision.update import Job, compute
-
             window = self.recorder.snapshot(now - s.window_s, now)
-            job = Job(window, self._prev_end, dict(self.params), dict(self.candidates), s)
+            job = self._update.Job(window, self._prev_end, dict(self.params), dict(self.candidates), s)
             self._prev_end = now
             self._apply_at = now + s.apply_after_s
-            self._late_counted = False
             self.windows += 1
-            try:
-                self._future = self.executor.submit(compute, job)
-            except Exception as exc:  # e.g. the worker cannot start: the outputs go on, last good set kept
-                self.failures += 1
-                log.warning("supervision update not started, keeping the last good parameters: %r", exc)
-                return
-            if s.apply_after_s <= 0.0:
-                self._collect(now)
+            self._steps = self._update.steps(job)
+            self._row = -1  # not started: its first slice runs it to its first request
+            self._rows = max(1, s.slice_samples // max(1, window.samples))
 
-    def _collect(self, now: float) -> None:
-        f = self._future
-        if f is None:
-            return
-        if not f.done():
-            if not self._late_counted:
-                self.late += 1
-                self._late_counted = True
-            return
-        self._future = None
-        self._apply_at = math.inf
+    def _slice(self, now: float) -> None:
+        """One tick's share of the update: a few cost rows, or the optimiser's next step."""
+        self.slices += 1
         try:
-            out: Outcome = f.result()
+            if self._request is not None:
+                cost, points = self._request
+                i, j = self._row, min(self._row + self._rows, len(points))
+                self._costs[i:j] = cost(points[i:j])
+                self._row = j
+                if j >= len(points):
+                    self._request = None
+                return
+            try:
+                steps = self._steps
+                cost, points = next(steps) if self._row < 0 else steps.send(self._costs)
+            except StopIteration as stop:
+                self._steps = None
+                self._result = stop.value
+                if now >= self._apply_at:
+                    self.late += 1
+                return
+            self._request = (cost, points) if len(points) else None
+            self._costs = np.empty(len(points))
+            self._row = 0
         except Exception as exc:  # a failed fit must not stop the outputs: logged, counted, last good set kept
             self.failures += 1
             self.candidates = {}
+            self._drop()
             log.warning("supervision update failed, keeping the last good parameters: %r", exc)
-            return
+
+    def _collect(self, out: Outcome) -> None:
+        self._result = None
+        self._apply_at = math.inf
         self.last = out
         self.candidates = out.candidates
         self.costs = {name: g.cost for name, g in out.groups.items()}
@@ -177,15 +168,14 @@ class Supervisor:
                 self._on_update(SavedState(dict(self.params), dict(self.base), self.updates, self.cost))
 
     def close(self) -> None:
-        self.executor.shutdown(wait=False, cancel_futures=True)
+        self._drop()
 
 
 @dataclass
 class SupervisionIO:
-    """What the driver (``run``, ``process``) gives the pipeline for supervision: where
-    jobs run, the state file's contents at start, and who persists an accepted set."""
+    """What the driver (``run``, ``process``) gives the pipeline for supervision: the state
+    file's contents at start, and who persists an accepted set."""
 
-    executor: Executor | None = None
     saved: SavedState | None = None
     on_update: Callable[[SavedState], None] | None = None
 
@@ -200,7 +190,7 @@ def _attach(settings: Settings, bank: EstimatorBank, io: SupervisionIO, start: P
         bank.supervision_updates = sup.updates
         bank.supervision_cost = sup.cost
 
-    sup = Supervisor(settings.supervision, params, apply, io.executor, io.on_update, base, updates)
+    sup = Supervisor(settings.supervision, params, apply, io.on_update, base, updates)
     sup.bank = bank
     bank.recorder = sup.recorder
     bank.supervision_updates = updates
@@ -235,6 +225,8 @@ def reconcile(sup: Supervisor | None, old: Settings, new: Settings, bank: Estima
         if sup is not None:
             sup.close()
             bank.recorder = None
+            bank.supervision_cost = math.nan  # SNA again: no supervision, no cost
+            bank.supervision_updates = 0
         return None, new.estimation
     if sup is None:
         sup = _attach(new, bank, io or SupervisionIO())

@@ -18,25 +18,22 @@ still body leaves every parameter unobservable (docs/estimators.md, "Live superv
 
 from __future__ import annotations
 
+from collections.abc import Callable, Generator
 from dataclasses import dataclass, field
 
 import numpy as np
+from numpy.typing import NDArray
 
-from tiltcan.calibration.optimize import newton_fd
-from tiltcan.supervision.cost import alg3_cost, model_cost
+from tiltcan.calibration.optimize import newton_steps
+from tiltcan.supervision.cost import Eq29
 from tiltcan.supervision.settings import ALG3_PARAMS, MODEL_PARAMS, SupervisionSettings
 from tiltcan.supervision.window import Window
 
 Params = dict[str, float]  # name -> value, names of ALG3_PARAMS and MODEL_PARAMS
-
-
-def _no_pace() -> None:
-    return None
-
-
-# Called after every cost evaluation; the live worker paces itself with it
-# (tiltcan.supervision.worker.Pacer). Timing only: results never depend on it.
-PACE = _no_pace
+Cost = Callable[[NDArray[np.float64]], NDArray[np.float64]]
+# An update as an ask/tell generator: yields (cost, points) -- the rows of ``points`` to be
+# evaluated by ``cost`` (a batch call) -- and is sent their costs; returns its result.
+Steps = Generator[tuple[Cost, NDArray[np.float64]], NDArray[np.float64], object]
 
 
 @dataclass(frozen=True)
@@ -77,21 +74,19 @@ def _names(group: str, s: SupervisionSettings) -> tuple[str, ...]:
     return MODEL_PARAMS if s.fit_lever else MODEL_PARAMS[:2]
 
 
-def _cost_fn(group: str, job: Job, fixed: Params, names: tuple[str, ...], score_from: float):
-    """F(P) over the free parameters ``names`` (batch-capable), the rest from ``fixed``."""
+def _cost_fn(group: str, job: Job, fixed: Params, names: tuple[str, ...], score_from: float) -> Cost:
+    """F(P) over the free parameters ``names`` for a batch of rows, the rest from ``fixed``."""
     s, w = job.settings, job.window
     order = ALG3_PARAMS if group == "alg3" else MODEL_PARAMS
     idx = [order.index(n) for n in names]
     base = np.array([fixed[n] for n in order])
+    eq29 = Eq29(w, group, s.residual_hz, score_from)
 
-    def cost(P: np.ndarray) -> np.ndarray | float:
-        P = np.asarray(P, dtype=float)
-        full = np.tile(base, (len(np.atleast_2d(P)), 1))
-        full[:, idx] = np.atleast_2d(P)
-        f = alg3_cost if group == "alg3" else model_cost
-        c = f(w, full, s.residual_hz, score_from)
-        PACE()
-        return c if P.ndim == 2 else float(c[0])
+    def cost(P: NDArray[np.float64]) -> NDArray[np.float64]:
+        P = np.atleast_2d(np.asarray(P, dtype=float))
+        full = np.tile(base, (len(P), 1))
+        full[:, idx] = P
+        return np.asarray(eq29(full), dtype=float)
 
     return cost
 
@@ -100,8 +95,20 @@ def in_bounds(params: Params, s: SupervisionSettings) -> bool:
     return all(s.bounds.of(n)[0] <= v <= s.bounds.of(n)[1] for n, v in params.items())
 
 
-def run_group(group: str, job: Job) -> tuple[GroupOutcome, Params]:
-    """Guard then fit for one group; returns its outcome and the set in use after the guard."""
+def _ask(steps: Generator, cost: Cost) -> Steps:
+    """The optimiser's requests tagged with their cost; costs sent back as it expects them
+    (non-finite as +inf, as :func:`tiltcan.calibration.optimize.evaluate` gives)."""
+    try:
+        points = next(steps)
+        while True:
+            f = yield cost, points
+            points = steps.send(np.where(np.isfinite(f), f, np.inf))
+    except StopIteration as stop:
+        return stop.value
+
+
+def run_group_steps(group: str, job: Job) -> Steps:
+    """Guard then fit for one group; returns (its outcome, the set in use after the guard)."""
     s, w = job.settings, job.window
     names = _names(group, s)
     current = dict(job.current)
@@ -110,9 +117,11 @@ def run_group(group: str, job: Job) -> tuple[GroupOutcome, Params]:
     fresh_cost = _cost_fn(group, job, current, names, fresh_from)
     cand = job.candidates.get(group)
     verdict = "none"
-    in_use_cost = float(fresh_cost(np.array([current[n] for n in names])))
+    rows = [[current[n] for n in names]] + ([[cand[n] for n in names]] if cand is not None else [])
+    scored = yield fresh_cost, np.array(rows)
+    in_use_cost = float(scored[0])
     if cand is not None:
-        c_cost = float(fresh_cost(np.array([cand[n] for n in names])))
+        c_cost = float(scored[1])
         if not in_bounds(cand, s):
             verdict = "rejected: out of bounds"
         elif not np.isfinite(c_cost) or not np.isfinite(in_use_cost):
@@ -131,21 +140,37 @@ def run_group(group: str, job: Job) -> tuple[GroupOutcome, Params]:
     hi = np.array([s.bounds.of(n)[1] for n in names])
     x0 = np.clip([current[n] for n in names], lo, hi)
     dp = np.maximum(1e-3 * np.abs(x0), 1e-4 * (hi - lo))
-    res = newton_fd(_cost_fn(group, job, current, names, warm), x0, lo, hi, dp=dp, max_iter=s.max_iterations)
+    yield None, np.empty((0, len(names)))  # the fit's cost is prepared in a slice of its own
+    fit_cost = _cost_fn(group, job, current, names, warm)
+    res = yield from _ask(newton_steps(x0, lo, hi, dp=dp, max_iter=s.max_iterations), fit_cost)
     if not (res.cost < res.initial_cost):
         return GroupOutcome(verdict, in_use_cost, None, f"no lower cost found ({res.reason})"), current
     candidate = {n: float(v) for n, v in zip(names, res.x)}
     return GroupOutcome(verdict, in_use_cost, candidate, res.reason), current
 
 
-def compute(job: Job) -> Outcome:
-    """The update for one window (runs in the caller, a worker thread or a worker process)."""
+def steps(job: Job) -> Steps:
+    """The update for one window as an ask/tell generator (see ``Steps``); returns its :class:`Outcome`.
+
+    Live supervision evaluates each request a few rows per output tick
+    (:class:`tiltcan.supervision.supervisor.Supervisor`); :func:`compute` all at once."""
     groups = {}
     current = dict(job.current)
     for group, on in (("alg3", job.settings.fit_alg3), ("model", job.settings.fit_model)):
         if not on:
             continue
         sub = Job(job.window, job.fresh_from, current, job.candidates, job.settings)
-        outcome, current = run_group(group, sub)
+        outcome, current = yield from run_group_steps(group, sub)
         groups[group] = outcome
     return Outcome(job.window.end, current, groups)
+
+
+def compute(job: Job) -> Outcome:
+    """The update for one window, every request evaluated at once."""
+    gen = steps(job)
+    try:
+        cost, points = next(gen)
+        while True:
+            cost, points = gen.send(cost(points) if len(points) else np.empty(0))
+    except StopIteration as stop:
+        return stop.value  # type: ignore[no-any-return]

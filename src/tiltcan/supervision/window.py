@@ -3,7 +3,7 @@
 The bank hands every pendulum sample's differentiator outputs (which do not depend on
 the supervised parameters) and every bias-corrected gyro sample to a
 :class:`Recorder`; :meth:`Recorder.snapshot` copies the last ``window_s`` of them into
-a :class:`Window` (plain arrays, picklable for a worker process). Appends are
+a :class:`Window` (plain arrays, a copy the update can keep). Appends are
 ``array.array`` appends (no numpy call per sample); old samples are dropped in bulk.
 """
 
