@@ -3,8 +3,9 @@
 One daemon run (as the unit starts it: SCHED_FIFO 10), 40 % off parameters, the same
 simulated ride replayed four times, supervision on, off, on, off (SIGHUP with a changed
 config between replays; each "on" starts again from the 40 % off set, so its fits are
-accepted and applied during the replay). A bare `cangen -g 10` runs beside every replay:
-the guest's own timing floor in the same phase. Then SIGHUP with a changed params file,
+accepted and applied during the replay). A bare `cangen -g 10` at SCHED_FIFO 20 (above the
+daemon: nothing in the guest delays it) runs beside every replay: the guest's own timing
+floor in the same phase, i.e. what the host does to the whole guest. Then SIGHUP with a changed params file,
 then with an invalid one. Asserted from candump's recording: with supervision running,
 DiagLoopOverrun and TiltEstimate's period p99 do not move beyond the guest's own noise in
 the same run (the floor's spread across the replays; no late tick at all when the host is
@@ -66,7 +67,7 @@ def run(can_env, shared):
     phases = "".join(f"""
         cp {shared}/sup-{on}.toml "$RECDIR/config.toml"; kill -HUP $DAEMON
         frames_of 200 50 20
-        cangen "$CAN" -g 10 -I 7B0 -L 8 -D i -n 2300 & FL=$!
+        chrt -f 20 cangen "$CAN" -g 10 -I 7B0 -L 8 -D i -n 2300 & FL=$!
         mark play{i}
         canplayer -I "$RECDIR/ride.log" "$CAN=vcan0"
         mark played{i}
@@ -149,39 +150,42 @@ def _mean(phases: list[dict], on: bool, key: str) -> float:
     return float(np.mean([p[key] for p in phases if p["on"] == on]))
 
 
-def _spread(phases: list[dict], key: str) -> float:
-    """The guest's own noise in this run: how far the floor's figure moved between replays."""
-    values = [p[key] for p in phases]
+def _spread(phases: list[dict], key: str, on: bool | None = None) -> float:
+    values = [p[key] for p in phases if on is None or p["on"] == on]
     return float(max(values) - min(values))
 
 
 def test_loop_overrun_supervision_adds_none(phases):
-    """DiagLoopOverrun per replay with supervision running is no more than without it in the
-    same run, beyond the guest's own noise: the spread of the floor's late periods across
-    the replays. On a quiet host (the floor never late) it must be 0.
+    """DiagLoopOverrun per replay with supervision running (mean of the "on" replays) is no
+    more than without it (mean of the "off" ones) beyond the noise of this run: the larger of
+    the spread of the floor's late periods across all replays and the spread of the
+    daemon's own count across the "off" replays. With a quiet host and a baseline of 0
+    (the floor and every "off" replay without a late tick), it must be 0.
 
-    Not 0 in general: the guest's baseline is not. A bare `cangen -g 10` beside the daemon
-    misses its 10 ms by more than 5 ms about as often as the daemon does (the host holds
-    the whole one-CPU guest up): with other sessions busy on the host, 14-54 late periods
-    per 23 s replay, with or without supervision (docs/benchmarks.md). The worker process
-    this replaced showed as 2 -> 28 late ticks on a quiet host, which this bound fails."""
+    Why not 0 in general: the guest's baseline is not 0 with other sessions busy on the
+    host. The host holds the whole one-CPU guest up (the floor, a `cangen -g 10` at SCHED_FIFO
+    20 that nothing in the guest can delay, saw 1-15 late periods per 23 s replay), and the
+    daemon, whose ticks make ~20 system calls each (every one a ptrace round trip in UML),
+    is exposed for longer per tick than the floor's one send: 3-45 late ticks per replay
+    without supervision (docs/benchmarks.md). The worker process this replaced showed as
+    2 -> 28 late ticks on a quiet host, which this bound fails."""
     on, off = _mean(phases, True, "overruns"), _mean(phases, False, "overruns")
-    noise = _spread(phases, "floor_late")
-    print(f"DiagLoopOverrun per replay: {on:.1f} with supervision, {off:.1f} without; the floor's late "
-          f"periods spread over {noise:.0f} between replays")
+    noise = max(_spread(phases, "floor_late"), _spread(phases, "overruns", on=False))
+    print(f"DiagLoopOverrun per replay: {on:.1f} with supervision, {off:.1f} without; noise {noise:.0f}")
     assert on <= off + noise, (on, off, noise, phases)
-    if max(p["floor_late"] for p in phases) == 0:  # a quiet host: the guest kept time throughout
+    if all(p["floor_late"] == 0 for p in phases) and all(p["overruns"] == 0 for p in phases if not p["on"]):
         assert all(p["overruns"] == 0 for p in phases if p["on"]), phases
 
 
 def test_estimate_period_p99_does_not_move_while_supervision_runs(phases):
     """TiltEstimate's period p99 with supervision (mean of the "on" replays) is within the
-    guest's own noise of its p99 without (mean of the "off" ones): the spread of the floor's
-    p99 across the replays, plus 0.5 ms."""
+    noise of this run of its p99 without (mean of the "off" ones): the larger of the spread
+    of the floor's p99 across all replays and of the daemon's across the "off" replays,
+    plus 0.5 ms."""
     p99_on, p99_off = _mean(phases, True, "p99"), _mean(phases, False, "p99")
-    noise = _spread(phases, "floor_p99")
+    noise = max(_spread(phases, "floor_p99"), _spread(phases, "p99", on=False))
     print(f"TiltEstimate period p99: {p99_on * 1e3:.2f} ms with supervision, {p99_off * 1e3:.2f} ms without; "
-          f"the floor's p99 spread over {noise * 1e3:.2f} ms between replays")
+          f"noise {noise * 1e3:.2f} ms")
     assert abs(p99_on - p99_off) <= noise + 0.0005, (p99_on, p99_off, noise)
 
 
@@ -217,4 +221,5 @@ def test_sighup_applies_a_changed_params_file_and_keeps_it_on_a_bad_one(run):
     err = job.text("run.err")
     failed = [line for line in err.splitlines() if "reload failed" in line]
     assert len(failed) == 1 and "params.toml" in failed[0] and "estimation.alg3.k" in failed[0], failed
+
 
