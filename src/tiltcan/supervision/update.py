@@ -1,5 +1,7 @@
-"""One supervision update, a pure function of its inputs (so ``run`` and ``process``,
-which compute it in different places, get the same answer).
+"""One supervision update, a pure function of its inputs, written as an ask/tell
+generator (:func:`steps`): it asks for batches of eq. 29 costs and is sent them, so the
+pipeline can spread the work over the output ticks in slices, the same in ``run`` and
+``process`` (:class:`tiltcan.supervision.supervisor.Supervisor`).
 
 Per group (Algorithm 3's K, L, M, N; the model's damping, inertia, lever):
 
