@@ -16,6 +16,9 @@ phi twice. Groups, fitted in this order:
 ``alg3``
     Algorithm 3's K, L, M, N on Algorithm 3's error, started from the exact
     coefficients for the fitted pendulum (damping, inertia, lever - inertia, 0).
+``accel`` (opt-in)
+    the accelerometer's offsets by linear least squares over the still windows of
+    holds at several angles (:mod:`tiltcan.calibration.accel`); used by ``adaptive``.
 
 The optimiser minimises eq. 23 squared (the mean square error): the same minimiser,
 and near a small minimum the RMS is a hyperbola whose finite-difference Hessian is
@@ -30,12 +33,15 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
+import dataclasses
+
+from tiltcan.calibration.accel import AccelFit, fit_accel
 from tiltcan.calibration.data import CalibrationError, Segment
 from tiltcan.calibration.evaluate import rms_errors, with_values
 from tiltcan.calibration.optimize import OptimResult, newton_fd, scipy_fit
 from tiltcan.estimation.settings import EstimationSettings
 
-GROUPS = ("pendulum", "differentiator", "kalman", "alg3")  # the order they are fitted in
+GROUPS = ("pendulum", "differentiator", "kalman", "alg3", "accel")  # the order they are fitted in
 DEFAULT_GROUPS = ("pendulum", "differentiator", "alg3")  # kalman is opt-in (docs/estimators.md)
 METHODS = ("newton", "scipy")
 REPORTED = ("accel", "pendulum", "alg1", "alg2", "alg3", "model", "kalman")  # RMS before/after
@@ -111,6 +117,7 @@ class Calibration:
     rms_after: dict[str, float] = field(default_factory=dict)
     natural_hz: float = float("nan")
     excitation: float = float("nan")  # see resonance_excitation
+    accel: AccelFit | None = None
 
     @property
     def iterations(self) -> int:
@@ -259,6 +266,16 @@ def calibrate(segs: Sequence[Segment], initial: EstimationSettings, method: str 
             s.alg3.k, s.alg3.l, s.alg3.m, s.alg3.n)
         s, stage = _minimise(method, segs, s, _ALG3, start, "alg3", "alg3")
         cal.stages.append(stage)
+    if "accel" in groups:
+        stage_started("accel")
+        fit = fit_accel(segs)
+        s = dataclasses.replace(s, accel=dataclasses.replace(
+            s.accel, offset_x=fit.offset_x, offset_y=fit.offset_y, offset_x_sigma=max(fit.offset_x_sigma, 1e-6),
+            offset_y_sigma=max(fit.offset_y_sigma, 1e-6),
+            calibrated=True))
+        cal.accel = fit
+        cal.stages.append(Stage("accel", ("accel.offset_x", "accel.offset_y"), fit.rms_before_deg,
+                                fit.rms_after_deg, None, fit.windows))
     cal.settings = s
     after = rms_errors(segs, [s], REPORTED)[0]
     cal.rms_after = dict(zip(REPORTED, map(float, after)))

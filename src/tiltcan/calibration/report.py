@@ -21,6 +21,9 @@ def _now() -> str:
 def verdict(cal: Calibration) -> str:
     parts = []
     for s in cal.stages:
+        if s.group == "accel":
+            parts.append(f"accel: least squares over {s.evaluations} still windows")
+            continue
         if s.result is None:
             parts.append(f"{s.group}: grid best of {s.evaluations - 1}")
             continue
@@ -46,7 +49,7 @@ def params_document(cal: Calibration, segs: Sequence[Segment], groups: Sequence[
             "iterations": st.result.iterations if st.result else 0,
             "evaluations": st.evaluations,
             "converged": bool(st.result.converged) if st.result else True,
-            "reason": (st.result.reason if st.result else "grid search") + (
+            "reason": (st.result.reason if st.result else "least squares" if st.group == "accel" else "grid search") + (
                 "; RMS on the held-out odd 0.5 s blocks, " + ("kept" if st.after < st.before else "not kept")
                 if st.group == "kalman" else ""),
             "hessian_condition": float(st.result.condition) if st.result else 0.0,
@@ -82,6 +85,12 @@ def params_document(cal: Calibration, segs: Sequence[Segment], groups: Sequence[
         est["kalman"] = {"measurement_noise": s.kalman.measurement_noise, "gyro_noise": s.kalman.gyro_noise}
     if "alg3" in groups:
         est["alg3"] = {"k": s.alg3.k, "l": s.alg3.l, "m": s.alg3.m, "n": s.alg3.n}
+    if "accel" in groups and cal.accel is not None:
+        est["accel"] = {"offset_x": s.accel.offset_x, "offset_y": s.accel.offset_y,
+                        "offset_x_sigma": s.accel.offset_x_sigma, "offset_y_sigma": s.accel.offset_y_sigma,
+                        "calibrated": True}
+        meta["accel_gravity_ms2"] = cal.accel.gravity
+        meta["accel_span_deg"] = cal.accel.span_deg
     if s.mount_offset:
         est["mount_offset"] = s.mount_offset
     header = ("tiltcan parameter file written by `tiltcan calibrate` (read it with --params).\n"

@@ -26,9 +26,10 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:  # type: igno
                         help="newton: the paper's finite-difference Newton, safeguarded (default); "
                              "scipy: scipy.optimize cross-check")
     parser.add_argument("--fit", metavar="LIST", default="pendulum,differentiator,alg3",
-                        help="comma-separated groups to fit: pendulum, differentiator, alg3, kalman "
+                        help="comma-separated groups to fit: pendulum, differentiator, alg3, kalman, accel "
                              "(default: pendulum,differentiator,alg3; kalman, opt-in, fits the Kalman "
-                             "noise and keeps it only if it helps on held-out 0.5 s blocks of the log)")
+                             "noise and keeps it only if it helps on held-out 0.5 s blocks of the log; accel, opt-in, fits the "
+                             "accelerometer's offsets from still holds at several angles, for adaptive)")
     parser.add_argument("--zero", type=Path, metavar="LOG", help="set the mounting zero from a rest log instead")
     parser.add_argument("--angle", type=float, default=0.0, metavar="DEG",
                         help="the known angle of the --zero log, deg (default: 0, level)")

@@ -3,8 +3,10 @@
     .venv/bin/python -m tiltcan.comparison.run [--seeds report|tune|N,M] [--classes static,chirp]
         [--jobs 2] [--vibrations none,idle,ride] [--markdown]
 
-Settings: the estimation defaults with each rig's true normalised parameters (no
-``tiltcan calibrate`` yet: what a perfect calibration would give). Every estimator is
+Settings: the estimation defaults with each rig's true normalised pendulum parameters
+(what a perfect pendulum calibration would give) and the accelerometer's offsets as
+``tiltcan calibrate --fit accel`` fits them from a separate log of the same rig (the
+``calibration-holds`` scenario, seed ``CAL_SEED``, written and read back as a candump log). Every estimator is
 read on a 10 ms grid; RMS error after ``scored_from`` (1 s start-up; a static hold
 after 4 s of settling). Peers' errors are cached under ``.cache/peers/`` (gitignored),
 keyed by the case and the peers module's source, so a changed peer is re-run.
@@ -24,14 +26,44 @@ from pathlib import Path
 import numpy as np
 
 from tiltcan.estimation import EstimationSettings, EstimatorBank
-from tiltcan.estimation.settings import Alg3Settings, PendulumSettings
+from tiltcan.estimation.settings import AccelSettings, Alg3Settings, PendulumSettings
 from tiltcan.comparison import peers as peers_mod
-from tiltcan.sim.library import CLASSES, REPORT_SEEDS, RIGS, TUNE_SEEDS, VIBRATIONS, Case, cases, scored_from
+from tiltcan.sim.library import (CLASSES, REPORT_SEEDS, RIGS, TUNE_SEEDS, VIBRATIONS, Case, LibraryRig, cases,
+                                 scored_from)
 
 ROOT = Path(__file__).resolve().parents[3]
 CACHE = ROOT / ".cache" / "peers"
 EVERY = 0.01
 OURS = ("pendulum", "model", "kalman", "adaptive")
+
+
+CAL_SEED = 1000  # the calibration logs' seed: none of the library's
+
+
+def accel_calibration(lrig: LibraryRig) -> AccelSettings:
+    """The accelerometer calibration a user would make on this rig: simulate the
+    ``calibration-holds`` log (with the potentiometer), write it, read it back, fit ``accel``."""
+    import tempfile
+
+    from tiltcan.calibration.data import read_segment
+    from tiltcan.calibration.fit import calibrate
+    from tiltcan.sim.logwriter import write_log
+    from tiltcan.sim.scenarios import get_scenario
+    from tiltcan.sim.simulator import simulate
+
+    spec = get_scenario("calibration-holds")
+    sensors = dataclasses.replace(spec.sensors, pendulum=dataclasses.replace(spec.sensors.pendulum,
+                                                                             bits=lrig.encoder_bits))
+    result = simulate(spec, seed=CAL_SEED + RIGS.index(lrig), rig=lrig.rig, sensors=sensors)
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / f"cal-{lrig.name}.log"
+        write_log(result, path, truth=False)
+        cal = calibrate([read_segment(path)], EstimationSettings(), groups=("accel",))
+    return cal.settings.accel
+
+
+def accel_calibrations(rigs) -> dict[str, AccelSettings]:
+    return {r.name: accel_calibration(r) for r in rigs}
 
 
 def rig_settings(result, base: EstimationSettings | None = None) -> EstimationSettings:
@@ -84,10 +116,19 @@ def _peer_key(case: Case) -> Path:
     return CACHE / f"{h}.json"
 
 
-def evaluate_case(case: Case, settings_base: EstimationSettings | None = None) -> dict[str, float]:
-    """RMS error (deg) of tiltcan's estimators and every peer on one case."""
+def evaluate_case(case: Case, settings_base: EstimationSettings | None = None,
+                  accel: AccelSettings | None = None) -> dict[str, float]:
+    """RMS error (deg) of tiltcan's estimators and every peer on one case (``accel``: the rig's
+    accelerometer calibration; None = the base's)."""
     result = case.simulate()
-    bank = EstimatorBank(rig_settings(result, settings_base))
+    settings = rig_settings(result, settings_base)
+    if accel is not None:
+        settings = dataclasses.replace(settings, accel=accel)
+    # the encoder's resolution (a data-sheet value a user configures): what still averaging
+    # cannot remove from the pendulum when nothing dithers it
+    lsb = 360.0 / 2**case.rig.encoder_bits
+    settings = dataclasses.replace(settings, still=dataclasses.replace(settings.still, pendulum_floor=lsb / math.sqrt(12.0)))
+    bank = EstimatorBank(settings)
     t, est = replay(bank, result, OURS)
     truth = result.truth_at(t)
     sel = t > scored_from(case)
@@ -104,15 +145,19 @@ def evaluate_case(case: Case, settings_base: EstimationSettings | None = None) -
     return out
 
 
-def _job(args: tuple[Case, EstimationSettings | None]) -> tuple[str, dict[str, float]]:
+def _job(args: tuple[Case, EstimationSettings | None, AccelSettings | None]) -> tuple[str, dict[str, float]]:
     return args[0].name, evaluate_case(*args)
 
 
-def run(case_list: list[Case], jobs: int = 2, base: EstimationSettings | None = None) -> dict[str, dict[str, float]]:
+def run(case_list: list[Case], jobs: int = 2, base: EstimationSettings | None = None,
+        accel: dict[str, AccelSettings] | None = None) -> dict[str, dict[str, float]]:
+    """``accel``: each rig's accelerometer calibration (:func:`accel_calibrations`)."""
+    accel = accel or {}
+    work = [(c, base, accel.get(c.rig.name)) for c in case_list]
     if jobs <= 1:
-        return dict(map(_job, [(c, base) for c in case_list]))
+        return dict(map(_job, work))
     with ProcessPoolExecutor(max_workers=min(jobs, 2)) as pool:
-        return dict(pool.map(_job, [(c, base) for c in case_list], chunksize=2))
+        return dict(pool.map(_job, work, chunksize=2))
 
 
 def best_peer(row: dict[str, float]) -> tuple[str, float]:
@@ -176,6 +221,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--lateral", type=float, default=0.0,
                     help="constant lateral acceleration of the base, m/s^2 (a steady turn, uncompensated): "
                          "prints every estimator's and peer's mean RMS per class")
+    ap.add_argument("--uncalibrated-accel", action="store_true",
+                    help="no accelerometer calibration (adaptive's still fusion then averages its own estimate only)")
     args = ap.parse_args(argv)
     try:
         seeds = _seeds(args.seeds)
@@ -188,7 +235,11 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     rigs = [r for r in RIGS if r.name in args.rigs.split(",")]
     case_list = list(cases(seeds, args.classes.split(","), args.vibrations.split(","), rigs, args.lateral))
-    res = run(case_list, args.jobs)
+    accel = {} if args.uncalibrated_accel else accel_calibrations(rigs)
+    for name, a in accel.items():
+        print(f"rig {name}: tiltcan calibrate --fit accel -> offset_x {a.offset_x:+.4f}, offset_y {a.offset_y:+.4f} m/s^2",
+              file=sys.stderr)
+    res = run(case_list, args.jobs, accel=accel)
     if args.lateral:
         print(lateral_table(case_list, res, args.lateral))
         return 0

@@ -24,7 +24,8 @@ import math
 from tiltcan.estimation.algorithms import DEG, RAD
 from tiltcan.estimation.kalman import FloatEngine
 from tiltcan.estimation.pendulum_model import PendulumModel
-from tiltcan.estimation.settings import AdaptiveSettings, PendulumSettings
+from tiltcan.estimation.settings import AccelSettings, AdaptiveSettings, PendulumSettings, StillSettings
+from tiltcan.estimation.stillness import StillFusion
 
 _NAN = math.nan
 
@@ -92,8 +93,10 @@ class NonlinearPendulum:
 class AdaptiveTilt:
     """Call :meth:`on_gyro` per gyro sample (bias not removed), :meth:`on_measurement` per model sample."""
 
-    def __init__(self, settings: AdaptiveSettings, pendulum: PendulumSettings) -> None:
+    def __init__(self, settings: AdaptiveSettings, pendulum: PendulumSettings,
+                 still: StillSettings | None = None, accel: AccelSettings | None = None) -> None:
         self.engine = FloatEngine()
+        self.still = StillFusion(still or StillSettings(), accel or AccelSettings())
         self.pmodel = PendulumModel(pendulum)
         self.nmodel = NonlinearPendulum(pendulum)
         self._phi = _NAN
@@ -108,7 +111,11 @@ class AdaptiveTilt:
         self._s = 0.0  # innovation power, deg^2
         self.configure(settings)
 
-    def configure(self, s: AdaptiveSettings, pendulum: PendulumSettings | None = None) -> None:
+    def configure(self, s: AdaptiveSettings, pendulum: PendulumSettings | None = None,
+                  still: StillSettings | None = None, accel: AccelSettings | None = None) -> None:
+        if still is not None or accel is not None:
+            self.still.configure(still or self.still.s, accel or AccelSettings())
+        self._still_on = self.still.s.enabled
         if pendulum is not None:
             self.pmodel.configure(pendulum)
             self.nmodel.configure(pendulum)
@@ -133,9 +140,28 @@ class AdaptiveTilt:
             self.nmodel.step(t, rate - self.bias_or_zero, self._phi, gap)
         else:
             self.pmodel.step(t, rate - self.bias_or_zero, gap)
+        if self._still_on and self.initialised:
+            if self.still.on_gyro(t, rate, self.engine.b, self.engine.P11, self.kf_angle, gap):
+                self._reseed()
+
+    def on_accel(self, ax: float, ay: float) -> None:
+        """An accelerometer sample, m/s^2 (the still fusion's; the filter does not measure it)."""
+        if self._still_on:
+            self.still.on_accel(ax, ay)
+
+    def _reseed(self) -> None:
+        """Stillness ended: the filter continues from the still estimate and the still bias."""
+        st = self.still.exit_state
+        if st is None or self._gt == -math.inf:
+            return
+        theta, b, var, seconds = st
+        self._flush()
+        self.engine.load(theta, b, var, 0.0, self._qg / seconds + self._qb * seconds)
 
     def on_pendulum(self, t: float, phi: float) -> None:
         self._phi = phi
+        if self._still_on:
+            self.still.on_pendulum(phi)
         psi = self.nmodel.psi_deg if self._nonlinear else self.pmodel.psi_deg
         if psi != psi:
             return
@@ -184,11 +210,19 @@ class AdaptiveTilt:
         self._acc = self._acc_dt = 0.0
 
     @property
-    def angle(self) -> float:
+    def kf_angle(self) -> float:
+        """The Kalman filter's angle now (gyro integrated since its last update)."""
         if not self.initialised:
             return _NAN
         e = self.engine
         return e.theta + self._acc - e.b * self._acc_dt
+
+    @property
+    def angle(self) -> float:
+        """TiltAngle: the still fusion's estimate while the body is still, else the filter's."""
+        if self._still_on and self.still.still and self.still.angle == self.still.angle:
+            return self.still.output
+        return self.kf_angle
 
     @property
     def bias_or_zero(self) -> float:

@@ -98,7 +98,7 @@ class EstimatorBank:
         self._model = _NAN
         self._build_channels(settings)
         self._kalman = TiltKalman(settings.kalman)
-        self._adaptive = AdaptiveTilt(settings.adaptive, settings.pendulum)
+        self._adaptive = AdaptiveTilt(settings.adaptive, settings.pendulum, settings.still, settings.accel)
         self._pmodel = PendulumModel(settings.pendulum)
         self._filter: OutputFilter | None = None
         self.turn: TurnCompensation | None = None  # VehicleSpeed x YawRate (estimation.turn.enabled)
@@ -129,7 +129,7 @@ class EstimatorBank:
         self._z_index = _PENDULUM_MEASUREMENTS.index(m) if m in _PENDULUM_MEASUREMENTS else -1
         self._z_accel = m == "accel"
         self._kalman.configure(s.kalman)
-        self._adaptive.configure(s.adaptive, s.pendulum)
+        self._adaptive.configure(s.adaptive, s.pendulum, s.still, s.accel)
         # the adaptive estimator runs only as the primary (no cost to the other configurations)
         self._run_adaptive = s.primary == "adaptive"
         self._pmodel.configure(s.pendulum)
@@ -237,6 +237,8 @@ class EstimatorBank:
         if self._filter is not None:
             self._filter.advance(t, self._held())
         self._accel_t = t
+        if self._run_adaptive:
+            self._adaptive.on_accel(ax, ay)
         self._accel = theta = accel_tilt(ax, ay)  # eq. 1
         turn = self.turn
         if turn is not None:

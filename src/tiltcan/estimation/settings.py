@@ -138,6 +138,60 @@ class TurnSettings:
 
 
 @dataclass(frozen=True)
+class AccelSettings:
+    """The accelerometer's calibration (``tiltcan calibrate --fit accel``: still holds at several
+    angles against PotAngle) and its noise, used by ``adaptive``'s still fusion (issue 10)."""
+
+    offset_x: float = setting(0.0, unit="m/s^2", min=-5.0, max=5.0, doc="AccelX offset, subtracted before use")
+    offset_y: float = setting(0.0, unit="m/s^2", min=-5.0, max=5.0, doc="AccelY offset, subtracted before use")
+    noise_density: float = setting(
+        0.0015, unit="m/s^2/sqrt(Hz)", min=0.0, exclusive_min=True, max=10.0,
+        doc="white-noise density of each axis (the data sheet's, ~150 ug/sqrt(Hz))",
+    )
+    offset_x_sigma: float = setting(
+        0.05, unit="m/s^2", min=0.0, exclusive_min=True, max=5.0,
+        doc="1-sigma uncertainty of offset_x (the calibration's standard error)",
+    )
+    offset_y_sigma: float = setting(
+        0.05, unit="m/s^2", min=0.0, exclusive_min=True, max=5.0,
+        doc="1-sigma uncertainty of offset_y (the calibration's standard error)",
+    )
+    calibrated: bool = setting(
+        False, doc="the offsets come from a calibration; false = unknown offsets: the still fusion "
+                   "does not use the accelerometer (its raw offset is worse than the pendulum)",
+    )
+
+
+@dataclass(frozen=True)
+class StillSettings:
+    """``adaptive``'s still fusion (issue 10): while the body is still, average the calibrated
+    accelerometer (and the filter's own estimate) over the whole still period."""
+
+    enabled: bool = setting(True, doc="detect stillness and average over it (adaptive only)")
+    block_s: float = setting(0.1, unit="s", min=0.01, max=2.0, doc="the detector's block length")
+    rate_tol: float = setting(
+        0.1, unit="deg/s", min=0.0, exclusive_min=True, max=10.0,
+        doc="still: settle_blocks block-mean gyro rates agree to this and with the filter's bias; "
+            "it stays still while each block's mean is within this of the still bias",
+    )
+    angle_tol: float = setting(
+        0.01, unit="deg", min=0.0, exclusive_min=True, max=10.0,
+        doc="still ends once the bias-corrected gyro has turned by more than this since the last still block",
+    )
+    settle_blocks: int = setting(5, unit="blocks", min=1, max=1000, doc="still blocks in a row before averaging starts")
+    max_bias_sigma: float = setting(
+        0.1, unit="deg/s", min=0.0, exclusive_min=True, max=10.0,
+        doc="the filter's own estimate enters the still average once it knows the gyro bias to this (1 sigma)",
+    )
+    pendulum_floor: float = setting(
+        0.025, unit="deg", min=0.0, exclusive_min=True, max=10.0,
+        doc="error floor of the filter's own estimate when still: what averaging cannot remove when "
+            "nothing dithers the encoder: its resolution / sqrt(12) (0.025 = 12 bits), and the friction "
+            "dead band; reduced as vibration spreads the readings over several counts",
+    )
+
+
+@dataclass(frozen=True)
 class EstimationSettings:
     primary: str = setting("kalman", choices=ESTIMATORS, doc="estimator sent as TiltAngle")
     gap_s: float = setting(
@@ -156,3 +210,5 @@ class EstimationSettings:
         doc="mounting zero (tiltcan calibrate --zero): subtracted from every output angle",
     )
     turn: TurnSettings = field(default_factory=TurnSettings)
+    accel: AccelSettings = field(default_factory=AccelSettings)
+    still: StillSettings = field(default_factory=StillSettings)
