@@ -20,4 +20,5 @@ class Settings:
 
 # What a parameter file (calibrated parameters) may set, besides ``[meta]``.
 PARAMS_TABLES = ("estimation.pendulum", "estimation.alg3", "estimation.differentiator", "estimation.mount_offset",
-                 "estimation.kalman")
+                 "estimation.kalman",
+                 "estimation.accel")  # issue 10: calibrate --fit accel

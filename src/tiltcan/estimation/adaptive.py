@@ -150,13 +150,20 @@ class AdaptiveTilt:
             self.still.on_accel(ax, ay)
 
     def _reseed(self) -> None:
-        """Stillness ended: the filter continues from the still estimate and the still bias."""
+        """Stillness ended: the filter continues from the still bias, and from the still estimate
+        fused with its own by their variances (the still one's plus a creep of up to ``angle_tol``
+        the gyro let through, which the still average cannot see)."""
         st = self.still.exit_state
         if st is None or self._gt == -math.inf:
             return
         theta, b, var, seconds = st
         self._flush()
-        self.engine.load(theta, b, var, 0.0, self._qg / seconds + self._qb * seconds)
+        e = self.engine
+        v_s = var + self.still.s.angle_tol ** 2
+        v_k = e.P00
+        k = v_k / (v_k + v_s)
+        e.load(e.theta + k * (theta - e.theta), b, v_k * v_s / (v_k + v_s), 0.0,
+               self._qg / seconds + self._qb * seconds)
 
     def on_pendulum(self, t: float, phi: float) -> None:
         self._phi = phi

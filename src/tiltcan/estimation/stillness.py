@@ -8,7 +8,7 @@ rate stays within ``rate_tol`` of the still bias and the bias-corrected gyro has
 turned the body by more than ``angle_tol`` since the last block (checked per sample).
 Vibration (the pivot's translation) does not rotate the body and does not end it.
 A slow drift the gyro cannot tell from its bias ends it through the pendulum: the
-filter's block mean leaving its still mean by 4 sigma + ``DRIFT_DEG``. Over the still
+filter's block mean leaving its still mean by 4x its block-to-block jitter + ``DRIFT_DEG``. Over the still
 period of length T:
 
 * the gyro's mean is its bias (the true rate is 0);
@@ -37,10 +37,9 @@ from collections import deque
 from tiltcan.estimation.algorithms import RAD
 from tiltcan.estimation.settings import AccelSettings, StillSettings
 
-KF_CORRELATION_S = 0.5  # correlation time of the filter's error when still (the pendulum's decay)
-DRIFT_DEG = 0.02
+DRIFT_DEG = 0.02  # the filter's block mean may leave its still mean by 4x its jitter + this
 MIN_TRUST_S = 2.0  # the accelerometer alone, and a re-seed of the filter, need this much still time
-HANN_BLOCKS = 600  # the tapered mean spans at most this many blocks (60 s of 0.1 s)  # the filter's block mean may leave its still mean by 4 sigma + this
+HANN_BLOCKS = 600  # the tapered mean spans at most this many blocks (60 s of 0.1 s)
 
 
 class StillFusion:
@@ -90,6 +89,9 @@ class StillFusion:
         self.bias = math.nan
         self._kmean = math.nan
         self._ksig = 0.0
+        self._klast = math.nan  # the previous accepted block's filter mean
+        self._kd2 = 0.0  # sum of squared differences of successive block means
+        self._kdn = 0
 
     def on_accel(self, ax: float, ay: float) -> None:
         if not self._use_accel:
@@ -149,7 +151,9 @@ class StillFusion:
             drift = False
             if blk[4] and self._kn:
                 km = blk[2] / blk[4]
-                drift = abs(km - self._kmean) > 4.0 * self._ksig + DRIFT_DEG  # the pendulum sees it
+                # the jitter from successive block means (Allan-like): blind to a steady drift itself
+                jitter = math.sqrt(self._kd2 / (2.0 * self._kdn)) if self._kdn else 0.0
+                drift = abs(km - self._kmean) > 4.0 * jitter + DRIFT_DEG  # the pendulum sees it
             if abs(gm - self.bias) < self._rate_tol and not drift:
                 self._accept(blk)
                 return False
@@ -198,6 +202,11 @@ class StillFusion:
             self._hist.append((blk[5] / blk[9], blk[6] / blk[9], blk[0]))
         if blk[4]:
             self._Tk += blk[0]
+            km = blk[2] / blk[4]
+            if self._klast == self._klast:
+                self._kd2 += (km - self._klast) ** 2
+                self._kdn += 1
+            self._klast = km
         P = self._P
         for i in range(3):
             P[i] += blk[10 + i]
