@@ -8,7 +8,8 @@ rate stays within ``rate_tol`` of the still bias and the bias-corrected gyro has
 turned the body by more than ``angle_tol`` since the last block (checked per sample).
 Vibration (the pivot's translation) does not rotate the body and does not end it.
 A slow drift the gyro cannot tell from its bias ends it through the pendulum: the
-filter's block mean leaving its still mean by 4x its block-to-block jitter + ``DRIFT_DEG``. Over the still
+filter's block mean leaving its still mean by 4x its spread about a straight line (a
+steady drift is the line) + ``DRIFT_DEG`` for ``DRIFT_BLOCKS`` blocks in a row. Over the still
 period of length T:
 
 * the gyro's mean is its bias (the true rate is 0);
@@ -38,6 +39,7 @@ from tiltcan.estimation.algorithms import RAD
 from tiltcan.estimation.settings import AccelSettings, StillSettings
 
 DRIFT_DEG = 0.02  # the filter's block mean may leave its still mean by 4x its jitter + this
+DRIFT_BLOCKS = 3  # ... for this many blocks in a row
 MIN_TRUST_S = 2.0  # the accelerometer alone, and a re-seed of the filter, need this much still time
 HANN_BLOCKS = 600  # the tapered mean spans at most this many blocks (60 s of 0.1 s)
 
@@ -89,9 +91,9 @@ class StillFusion:
         self.bias = math.nan
         self._kmean = math.nan
         self._ksig = 0.0
-        self._klast = math.nan  # the previous accepted block's filter mean
-        self._kd2 = 0.0  # sum of squared differences of successive block means
-        self._kdn = 0
+        self._drifting = 0  # blocks in a row the filter has been off its still mean
+        self._K0 = 0.0  # the first block's filter mean (the regression's origin)
+        self._L = [0.0] * 6  # n, sum x, x^2, k, x k, k^2 of the filter's block means (x: time)
 
     def on_accel(self, ax: float, ay: float) -> None:
         if not self._use_accel:
@@ -151,12 +153,17 @@ class StillFusion:
             drift = False
             if blk[4] and self._kn:
                 km = blk[2] / blk[4]
-                # the jitter from successive block means (Allan-like): blind to a steady drift itself
-                jitter = math.sqrt(self._kd2 / (2.0 * self._kdn)) if self._kdn else 0.0
-                drift = abs(km - self._kmean) > 4.0 * jitter + DRIFT_DEG  # the pendulum sees it
-            if abs(gm - self.bias) < self._rate_tol and not drift:
-                self._accept(blk)
-                return False
+                # the filter's wander: the spread of its block means about their straight line (a
+                # steady drift is the line, not the spread); a drift persists, a wander does not
+                drift = abs(km - self._kmean) > 4.0 * self._wander() + DRIFT_DEG  # the pendulum sees it
+            if abs(gm - self.bias) < self._rate_tol:
+                if not drift:
+                    self._drifting = 0
+                    self._accept(blk)
+                    return False
+                self._drifting += 1  # not averaged while suspect
+                if self._drifting < DRIFT_BLOCKS:
+                    return False
             return self._end()
         # not still: the last settle_blocks blocks at one constant rate, which agrees with the
         # filter's bias (a constant rotation at start-up is caught by the drift test above)
@@ -202,11 +209,17 @@ class StillFusion:
             self._hist.append((blk[5] / blk[9], blk[6] / blk[9], blk[0]))
         if blk[4]:
             self._Tk += blk[0]
-            km = blk[2] / blk[4]
-            if self._klast == self._klast:
-                self._kd2 += (km - self._klast) ** 2
-                self._kdn += 1
-            self._klast = km
+            km = blk[2] / blk[4] - self._K0 if self._L[0] else 0.0
+            if not self._L[0]:
+                self._K0 = blk[2] / blk[4]
+            x = self._T - 0.5 * blk[0]  # the block's centre, s into the period
+            L = self._L
+            L[0] += 1.0
+            L[1] += x
+            L[2] += x * x
+            L[3] += km
+            L[4] += x * km
+            L[5] += km * km
         P = self._P
         for i in range(3):
             P[i] += blk[10 + i]
@@ -262,6 +275,16 @@ class StillFusion:
                 elif T >= MIN_TRUST_S:
                     theta, var = a_deg, v_a
         self.angle, self.variance = theta, var
+
+    def _wander(self) -> float:
+        """RMS of the filter's block means about their least-squares line, deg."""
+        n, sx, sxx, sk, sxk, skk = self._L
+        if n < 3:
+            return 0.0
+        vxx = sxx / n - (sx / n) ** 2
+        vkk = skk / n - (sk / n) ** 2
+        vxk = sxk / n - sx * sk / (n * n)
+        return math.sqrt(max(vkk - (vxk * vxk / vxx if vxx > 0 else 0.0), 0.0))
 
     def _end(self) -> bool:
         self._exit_state()
