@@ -26,7 +26,7 @@ def test_the_fit_recovers_the_simulated_offsets(bias) -> None:
     spec = get_scenario("calibration-holds")
     sensors = dataclasses.replace(spec.sensors, accel=AccelSpec(bias_x_ms2=bias[0], bias_y_ms2=bias[1]))
     fit = fit_accel([_segment(simulate(spec, seed=11, sensors=sensors))])
-    # 4 holds of 20 s: ~0.0002 m/s^2 (0.001 deg) on x, ~0.0004 on y (sin of +-10, +-30 deg)
+    # 4 holds of 40 s: ~0.0001 m/s^2 (0.0006 deg) on x, ~0.00025 on y (sin of +-10, +-30 deg)
     for got, true, sigma in ((fit.offset_x, bias[0], fit.offset_x_sigma), (fit.offset_y, bias[1], fit.offset_y_sigma)):
         assert abs(got - true) < 4 * sigma, (got, true, sigma)
         assert sigma < 0.001
@@ -41,7 +41,7 @@ def test_a_log_without_still_holds_is_refused() -> None:
 
 def test_the_written_file_is_accepted_by_params(tmp_path, capsys) -> None:
     log = tmp_path / "holds.asc"
-    write_log(simulate("calibration-holds", 50.0, "none", 4), log, truth=False)  # holds at -30, -10, 10
+    write_log(simulate("calibration-holds", 90.0, "none", 4), log, truth=False)  # holds at -30, -10, 10
     out = tmp_path / "accel.toml"
     rc = main(["calibrate", str(log), "-o", str(out), "--fit", "accel"])
     assert rc == 0, capsys.readouterr().err

@@ -187,7 +187,7 @@ def tables(case_list: list[Case], res: dict[str, dict[str, float]], markdown: bo
                     v = [res[c.name]["adaptive"] / best_peer(res[c.name])[1] for c in cs]
                 else:
                     v = [res[c.name][col] for c in cs]
-                cells.append(f"{np.mean(v):.3f} / {np.max(v):.3f}")
+                cells.append(f"{np.mean(v):.4f} / {np.max(v):.4f}")
             names = sorted({best_peer(res[c.name])[0] for c in cs})
             cells[3] += " (" + ", ".join(names) + ")"
             lines.append(f"| {variant} | {vib} | " + " | ".join(cells) + " |")
@@ -247,7 +247,7 @@ def main(argv: list[str] | None = None) -> int:
     worse = [(n, r["adaptive"], *best_peer(r)) for n, r in res.items() if r["adaptive"] > best_peer(r)[1]]
     print(f"\n{len(res)} cases; adaptive worse than the best peer on {len(worse)}")
     for n, a, p, v in sorted(worse, key=lambda w: w[1] / w[3], reverse=True)[:15]:
-        print(f"  {n}: adaptive {a:.3f} vs {p} {v:.3f}")
+        print(f"  {n}: adaptive {a:.4f} vs {p} {v:.4f}")
     if args.json:
         args.json.write_text(json.dumps(res, indent=1))
     return 0

@@ -111,9 +111,9 @@ SCENARIOS: dict[str, Scenario] = {
         Scenario("calibration", "1.5 deg chirp sweeping 0.2 -> 5 Hz over the run with the potentiometer: "
                  "the calibration motion (the pendulum's swing stays small, its linear model valid)",
                  lambda sec, seed: Chirp(1.5, 0.2, 5.0, sec), "none", 10.0),
-        Scenario("calibration-holds", "still 20 s holds at -30, -10, 10 and 30 deg with the potentiometer: "
+        Scenario("calibration-holds", "still 40 s holds at -30, -10, 10 and 30 deg with the potentiometer: "
                  "the accelerometer's calibration (`tiltcan calibrate --fit accel`)",
-                 lambda sec, seed: Steps((-30.0, -10.0, 10.0, 30.0), (0.0, 20.0, 40.0, 60.0), 0.15), "none", 80.0),
+                 lambda sec, seed: Steps((-30.0, -10.0, 10.0, 30.0), (0.0, 40.0, 80.0, 120.0), 0.15), "none", 160.0),
         Scenario("rider-lean", "band-limited random rider lean (0.03-0.6 Hz) up to +-40 deg, riding vibration",
                  lambda sec, seed: rider_lean(sec, seed), "ride", 60.0),
         Scenario("faults", "rider lean with 2 % frame loss, bad CRCs, counter jumps, garbage frames, "
