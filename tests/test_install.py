@@ -26,6 +26,10 @@ def test_wheel_install_finds_its_dbc_and_config_from_another_directory(tmp_path)
         [str(py), "-c", "import tiltcan.resources as r; print(r.dbc_path()); print(r.default_config_path())"],
         cwd=work, env=env, capture_output=True, text=True, check=True,
     ).stdout.split()
+    # the batch engine's DBC table (generated, keyed by the DBC's hash) ships and matches
+    source = subprocess.run([str(py), "-c", "from tiltcan.wire.table import load_table; print(load_table().source)"],
+                            cwd=work, env=env, capture_output=True, text=True, check=True).stdout.strip()
+    assert source == "generated"
     for path in where:
         assert "site-packages" in path and Path(path).is_file(), path
     tiltcan = venv / "bin" / "tiltcan"

@@ -8,7 +8,7 @@ import pytest
 from tiltcan.config import load_settings
 from tiltcan.offline import inputs as offline_inputs
 from tiltcan.offline.frames import FrameArrays
-from tiltcan.pipeline import Pipeline
+from tiltcan.offline.plan import BatchPlan
 from tiltcan.sim import simulate
 from tiltcan.sim.logwriter import iter_frames
 
@@ -16,8 +16,7 @@ from tiltcan.sim.logwriter import iter_frames
 def _run(fa: FrameArrays, fast: bool, monkeypatch) -> offline_inputs.InputResult:
     if not fast:
         monkeypatch.setattr(offline_inputs, "_all_accepted", lambda *a, **k: None)
-    pipe = Pipeline(load_settings())
-    result = offline_inputs.run_inputs(fa, pipe.codec, pipe.inputs.inputs)
+    result = offline_inputs.run_inputs(fa, BatchPlan(load_settings()))
     monkeypatch.undo()
     return result
 
@@ -33,8 +32,7 @@ def test_fast_path_equals_the_store_frame_by_frame(scenario, seconds, monkeypatc
         return out
 
     monkeypatch.setattr(offline_inputs, "_all_accepted", spy)
-    pipe = Pipeline(load_settings())
-    fast = offline_inputs.run_inputs(fa, pipe.codec, pipe.inputs.inputs)
+    fast = offline_inputs.run_inputs(fa, BatchPlan(load_settings()))
     monkeypatch.undo()
     slow = _run(fa, False, monkeypatch)
     assert sum(calls) >= 3  # the fast path took at least three of the four inputs

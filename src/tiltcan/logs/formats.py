@@ -14,17 +14,10 @@ import can
 
 from tiltcan.errors import LogFormatError
 
-READ_SUFFIXES = (".log", ".asc", ".blf", ".csv", ".trc")
-WRITE_SUFFIXES = (".log", ".asc", ".blf", ".csv", ".trc")
+from tiltcan.logs.suffixes import READ_SUFFIXES, WRITE_SUFFIXES
+from tiltcan.logs.suffixes import checked_suffix as _suffix
 
-
-def _suffix(path: Path, allowed: tuple[str, ...], what: str) -> str:
-    suffix = path.suffix.lower()
-    if suffix not in allowed:
-        raise LogFormatError(
-            f"{what} {path}: unknown log format '{suffix or '(none)'}' (use one of {', '.join(allowed)})"
-        )
-    return suffix
+__all__ = ["READ_SUFFIXES", "WRITE_SUFFIXES", "FrameWriter", "read_frames"]
 
 
 class _FixedDateASCWriter(can.ASCWriter):

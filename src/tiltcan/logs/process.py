@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Iterable, Iterator
 
@@ -15,22 +14,11 @@ if TYPE_CHECKING:
     from tiltcan.supervision.supervisor import SupervisionIO
 from tiltcan.errors import LogFormatError
 from tiltcan.logs.formats import FrameWriter, read_frames
+from tiltcan.logs.report import ProcessReport
 from tiltcan.pipeline import Pipeline
 
 
 PROGRESS_EVERY = 4096  # input frames between two progress reports
-
-
-@dataclass
-class ProcessReport:
-    """What a run over a log did, for the closing summary."""
-
-    frames_in: int = 0
-    frames_out: int = 0
-    first_time: float | None = None
-    last_time: float | None = None
-    counters: dict[str, int] = field(default_factory=dict)
-    reasons: dict[str, int] = field(default_factory=dict)
 
 
 def run_frames(

@@ -3,6 +3,8 @@
 Equivalent to ``run_frames(Pipeline(settings), read_frames(log))``: the ticks are
 the schedule's due times, each taken just before the first frame at or after it
 (or at the final flush); the state a tick sees is that of the frames before it.
+The configuration comes from a :class:`BatchPlan` (the pipeline's rules over the DBC's
+generated table), so a run imports neither cantools nor python-can.
 """
 
 from __future__ import annotations
@@ -14,15 +16,15 @@ from typing import TYPE_CHECKING, Callable
 import numpy as np
 
 from tiltcan.errors import LogFormatError
-from tiltcan.logs.process import ProcessReport
+from tiltcan.logs.report import ProcessReport
 from tiltcan.offline.estimates import FIELDS, sample_estimates
 from tiltcan.offline.frames import FrameArrays
 from tiltcan.offline.inputs import InputResult, run_inputs
 from tiltcan.offline.readers import read_arrays
+from tiltcan.offline.plan import ALGORITHM_SIGNALS, BatchPlan
 from tiltcan.offline.wirevec import MessageLayout, clamp, crc8
-from tiltcan.pipeline import Pipeline
 from tiltcan.pipeline.inputs import DEADLINE_PERIODS, INPUT_MESSAGE
-from tiltcan.wire.contract import SNA, TILT_STATUS
+from tiltcan.wire.contract import TILT_STATUS
 
 if TYPE_CHECKING:
     from tiltcan.config import Settings
@@ -45,7 +47,7 @@ class Outputs:
     data: np.ndarray  # uint8 [N, 8]
 
 
-def ticks(pipe: Pipeline, fa: FrameArrays, start: int | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def ticks(pipe: BatchPlan, fa: FrameArrays, start: int | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(tick time, frames fed before it) per tick, and per output row (tick, slot), in order."""
     empty = np.zeros(0, dtype=np.int64)
     if start is None:
@@ -92,11 +94,11 @@ def _at(stream_index: np.ndarray, fed: np.ndarray) -> np.ndarray:
     return np.searchsorted(stream_index, fed, side="left") - 1
 
 
-def run_arrays(fa: FrameArrays, settings: "Settings", pipe: Pipeline | None = None,
+def run_arrays(fa: FrameArrays, settings: "Settings", pipe: BatchPlan | None = None,
                estimators: str = "auto") -> tuple[Outputs, InputResult]:
     """The output frames of ``fa``; ``estimators``: auto | twins | replay (see offline.estimates)."""
-    pipe = pipe if pipe is not None else Pipeline(settings)
-    inputs = run_inputs(fa, pipe.codec, pipe.inputs.inputs)
+    pipe = pipe if pipe is not None else BatchPlan(settings)
+    inputs = run_inputs(fa, pipe)
     tick_t, fed, rows = ticks(pipe, fa, inputs.start)
     n_ticks = tick_t.size
     est, asin, used = sample_estimates(settings.estimation, inputs.streams, fed, estimators)
@@ -122,10 +124,10 @@ def run_arrays(fa: FrameArrays, settings: "Settings", pipe: Pipeline | None = No
     return _encode(pipe, tick_t, rows, ctx), inputs
 
 
-def _status(pipe: Pipeline, primary: np.ndarray, missing: dict, seen: dict, n: int) -> np.ndarray:
+def _status(pipe: BatchPlan, primary: np.ndarray, missing: dict, seen: dict, n: int) -> np.ndarray:
     """Pipeline._update_status per tick: INIT until the needed inputs came and the primary is
     finite, then INVALID / DEGRADED / OK."""
-    needed, optional = pipe._needed, pipe._optional  # noqa: SLF001
+    needed, optional = pipe.needed, pipe.optional
     finite = np.isfinite(primary)
     ready = finite.copy()
     for name in needed:
@@ -144,7 +146,7 @@ def _status(pipe: Pipeline, primary: np.ndarray, missing: dict, seen: dict, n: i
 
 @dataclass
 class _Context:
-    pipe: Pipeline
+    pipe: BatchPlan
     est: np.ndarray
     status: np.ndarray
     primary: np.ndarray
@@ -165,12 +167,12 @@ def _signals(name: str, j: np.ndarray, diag_asin: np.ndarray | None, ctx: _Conte
                 "TiltRate": np.where(gyro_ok, est[j, _F["rate"]], np.nan)}
     if name.startswith("TiltAlgorithms"):
         out = {}
-        for signal in ctx.pipe.codec.message(name).signals:
+        for signal in ctx.pipe.message(name).signals:
             estimator = _ALGORITHM_SIGNALS.get(signal.name)
             if estimator is None:
                 continue
             gone = np.zeros(j.size, dtype=bool)
-            for needed in ctx.pipe._requires[estimator]:  # noqa: SLF001
+            for needed in ctx.pipe.requires[estimator]:
                 gone |= miss[needed][j]
             out[signal.name] = np.where(gone, np.nan, est[j, _F[estimator]])
         return out
@@ -205,8 +207,7 @@ def _signals(name: str, j: np.ndarray, diag_asin: np.ndarray | None, ctx: _Conte
     raise LogFormatError(f"batch engine: no content defined for output {name}")
 
 
-_ALGORITHM_SIGNALS = {"TiltAccel": "accel", "TiltPendulum": "pendulum", "TiltAlg1": "alg1",
-                      "TiltAlg2": "alg2", "TiltAlg3": "alg3", "TiltKalman": "kalman"}
+_ALGORITHM_SIGNALS = ALGORITHM_SIGNALS
 
 
 def _diag_latch(rows: np.ndarray, names: list[str], asin: np.ndarray) -> np.ndarray:
@@ -222,24 +223,25 @@ def _diag_latch(rows: np.ndarray, names: list[str], asin: np.ndarray) -> np.ndar
     return latch
 
 
-def _encode(pipe: Pipeline, tick_t: np.ndarray, rows: np.ndarray, ctx: _Context) -> Outputs:
+def _encode(pipe: BatchPlan, tick_t: np.ndarray, rows: np.ndarray, ctx: _Context) -> Outputs:
     names = [s.name for s in pipe.schedule.slots]
     n = rows.shape[0]
     data = np.zeros((n, 8), dtype=np.uint8)
     fid = np.zeros(n, dtype=np.int64)
     latch = _diag_latch(rows, names, ctx.asin) if n else np.zeros(0, dtype=bool)
-    codec = pipe.codec
     for s, name in enumerate(names):
         sel = np.flatnonzero(rows[:, 1] == s)
         if not sel.size:
             continue
         j = rows[sel, 0]
-        message, crc_name, counter_name, clamps = codec._encoders[name]  # noqa: SLF001
+        message = pipe.message(name)
+        crc_name, counter_name = message.e2e_names()
+        clamps = pipe.clamps(message)
         signals = _signals(name, j, latch[sel], ctx)
         values, sna = {}, {}
-        for sig, lo, hi, not_finite in clamps:
+        for sig, lo, hi, has_sna in clamps:
             if sig in signals:
-                values[sig], mask = clamp(signals[sig], lo, hi, not_finite == SNA)
+                values[sig], mask = clamp(signals[sig], lo, hi, has_sna)
                 if mask is not None:
                     sna[sig] = mask
         if counter_name is not None:
@@ -288,7 +290,7 @@ def process_log_batch(source: Path | str, target: Path | str, settings: "Setting
     if len(fa) == 0:
         writer.write(Outputs(np.zeros(0), np.zeros(0, dtype=np.int64), np.zeros((0, 8), np.uint8)), None)
         raise LogFormatError(f"input log {source}: no CAN frames in it (empty, or not a {Path(source).suffix} log)")
-    pipe = Pipeline(settings)
+    pipe = BatchPlan(settings)
     try:
         out, inputs = run_arrays(fa, settings, pipe)
     except _TooLong as exc:

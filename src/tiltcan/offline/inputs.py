@@ -9,13 +9,17 @@ they run in one loop per input over the frames that passed, through the same
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from tiltcan.offline.frames import FrameArrays
-from tiltcan.offline.wirevec import MessageLayout, crc8
+from tiltcan.offline.wirevec import MessageLayout, crc8, raw, scaled
 from tiltcan.pipeline.inputs import _GAP_PERIODS, _PERIOD_SMOOTHING, _STEP_MAX, _STEP_MIN, INPUT_MESSAGE, InputState
 from tiltcan.wire.e2e import COUNTER_INVALID, COUNTER_MODULO, CounterVerdict
+
+if TYPE_CHECKING:
+    from tiltcan.offline.plan import BatchPlan
 
 _REJECTED = (CounterVerdict.REPEATED, CounterVerdict.INVALID)
 
@@ -45,7 +49,7 @@ def _count(reasons: dict[str, int], reason: str, n: int = 1) -> None:
         reasons[reason] = reasons.get(reason, 0) + n
 
 
-def run_inputs(fa: FrameArrays, codec: object, inputs: dict[str, InputState]) -> InputResult:
+def run_inputs(fa: FrameArrays, plan: "BatchPlan") -> InputResult:
     """Every frame through the input stage, as ``Pipeline.feed`` would take them in order."""
     n = len(fa)
     ev = {k: np.zeros(n, dtype=np.int64) for k in ("e2e_errors", "frames_lost", "invalid_frames",
@@ -55,7 +59,7 @@ def run_inputs(fa: FrameArrays, codec: object, inputs: dict[str, InputState]) ->
     route = np.full(n, -1, dtype=np.int64)
     names = list(INPUT_MESSAGE)
     for k, name in enumerate(names):
-        route[(fa.fid == codec.message(INPUT_MESSAGE[name]).frame_id) & ~fa.ext] = k  # type: ignore[attr-defined]
+        route[(fa.fid == plan.message(INPUT_MESSAGE[name]).frame_id) & ~fa.ext] = k
     route[fa.err] = -1
     ev["ignored_frames"][(route < 0) & ~fa.err] = 1
     finite = np.isfinite(fa.t)
@@ -67,14 +71,14 @@ def run_inputs(fa: FrameArrays, codec: object, inputs: dict[str, InputState]) ->
         bad_t = np.flatnonzero(sel & ~finite)
         ev["invalid_frames"][bad_t] = 1
         _count(reasons, f"{name}: timestamp not finite", bad_t.size)
-        streams[name] = _one_input(fa, np.flatnonzero(sel & finite), name, codec, inputs[name], ev, reasons)
+        streams[name] = _one_input(fa, np.flatnonzero(sel & finite), name, plan, ev, reasons)
     return InputResult(streams, start, ev, reasons)
 
 
-def _one_input(fa: FrameArrays, idx: np.ndarray, name: str, codec: object, state: InputState,
+def _one_input(fa: FrameArrays, idx: np.ndarray, name: str, plan: "BatchPlan",
                ev: dict[str, np.ndarray], reasons: dict[str, int]) -> InputStream:
-    message = codec.message(INPUT_MESSAGE[name])  # type: ignore[attr-defined]
-    layout = MessageLayout(message)
+    message = plan.message(INPUT_MESSAGE[name])
+    state = plan.inputs[name]
     length = message.length
     # the frame's shape (Codec.decode's order: kind, then DLC)
     remote = fa.rtr[idx]
@@ -86,7 +90,7 @@ def _one_input(fa: FrameArrays, idx: np.ndarray, name: str, codec: object, state
                 f"{name}: DLC {int(nb)}, {message.name} has {length}")
     idx = idx[~wrong]
     data = fa.data[idx]
-    crc_name, counter_name = codec._e2e[message.name]  # type: ignore[attr-defined]  # noqa: SLF001
+    crc_name, _counter_name = message.e2e_names()
     protected = crc_name is not None
     e2e_on = state.settings.e2e
     if protected and e2e_on:
@@ -97,8 +101,8 @@ def _one_input(fa: FrameArrays, idx: np.ndarray, name: str, codec: object, state
     words = MessageLayout.words(data)
     values = {}
     ok = np.ones(idx.size, dtype=bool)
-    for lim in codec._checked[message.name]:  # type: ignore[attr-defined]  # noqa: SLF001
-        v = layout.signals[lim.name].scaled(layout.signals[lim.name].raw(words))
+    for lim in plan.checked(message):
+        v = scaled(lim, raw(lim, words))
         values[lim.name] = v
         is_sna = (v == lim.sna) if lim.sna is not None else np.zeros(v.shape, dtype=bool)
         out = ~is_sna & ~((lim.minimum <= v) & (v <= lim.maximum))

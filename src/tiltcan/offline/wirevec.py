@@ -1,24 +1,20 @@
 """The wire layer over arrays: E2E Profile 1 CRC, decode and encode per message ID.
 
-Signal layouts (start bit, length, sign) and conversions come from the cantools
-message objects of :class:`tiltcan.wire.Codec`; the conversions are cantools' own,
-applied to numpy arrays. Little-endian (Intel) signals are packed with shifts on a
-64-bit word; a message with any other layout is encoded frame by frame by cantools.
+Signal layouts (start bit, length, sign, scaling) are cantools' own, read from the DBC's
+generated table (:mod:`tiltcan.wire.table`); the conversions are cantools' formulas
+(``raw * scale + offset``, and back with its rounding), applied to numpy arrays.
+Little-endian (Intel) integer signals are packed with shifts on a 64-bit word; a message
+with any other layout is encoded frame by frame by cantools itself.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
-from cantools.database.conversion import (
-    IdentityConversion,
-    LinearConversion,
-    NamedSignalConversion,
-)
 
 from tiltcan.wire import contract
+from tiltcan.wire.table import MessageSpec, SignalSpec
 
 
 def _crc_table() -> np.ndarray:
@@ -44,66 +40,42 @@ def crc8(frame_id: int, data: np.ndarray) -> np.ndarray:
     return crc
 
 
-def _base(conversion: object) -> object:
-    return conversion._conversion if isinstance(conversion, NamedSignalConversion) else conversion  # noqa: SLF001
+def raw(signal: SignalSpec, word: np.ndarray) -> np.ndarray:
+    """The signal's raw values from little-endian 64-bit payload words."""
+    r = ((word >> np.uint64(signal.start)) & np.uint64((1 << signal.length) - 1)).astype(np.int64)
+    if signal.is_signed:
+        r = np.where(r >= 1 << (signal.length - 1), r - (1 << signal.length), r)
+    return r
 
 
-@dataclass(frozen=True)
-class SignalLayout:
-    name: str
-    start: int
-    length: int
-    signed: bool
-    conversion: object  # cantools' conversion (numeric part)
-    sna_raw: int | None
-
-    def raw(self, word: np.ndarray) -> np.ndarray:
-        """The signal's raw values from little-endian 64-bit payload words."""
-        raw = ((word >> np.uint64(self.start)) & np.uint64((1 << self.length) - 1)).astype(np.int64)
-        if self.signed:
-            raw = np.where(raw >= 1 << (self.length - 1), raw - (1 << self.length), raw)
-        return raw
-
-    def scaled(self, raw: np.ndarray) -> np.ndarray:
-        """cantools' raw_to_scaled, on an array (float64 for scaled signals)."""
-        return np.asarray(self.conversion.raw_to_scaled(raw, False))  # type: ignore[attr-defined]
-
-    def to_raw(self, x: np.ndarray) -> np.ndarray:
-        """cantools' numeric_scaled_to_raw, on an array of finite values."""
-        conv = self.conversion
-        # cantools: round(x) (Identity) and round((x - offset) / scale) (Linear); Python's
-        # round and np.rint both round half to even
-        if isinstance(conv, IdentityConversion) and not conv.is_float:
-            return np.rint(x).astype(np.int64)
-        if isinstance(conv, LinearConversion) and not conv.is_float:
-            return np.rint((x - conv.offset) / conv.scale).astype(np.int64)
-        return np.array([conv.numeric_scaled_to_raw(float(v)) for v in x], dtype=np.int64)  # type: ignore[attr-defined]
+def scaled(signal: SignalSpec, r: np.ndarray) -> np.ndarray:
+    """cantools' raw_to_scaled, on an array (float64 for scaled signals)."""
+    return np.asarray(signal.scaled(r))
 
 
-def _sna_raw(signal: object) -> int | None:
-    for raw, name in (signal.choices or {}).items():  # type: ignore[attr-defined]
-        if str(name) == contract.SNA:
-            return int(raw)
-    return None
+def to_raw(signal: SignalSpec, x: np.ndarray) -> np.ndarray:
+    """cantools' numeric_scaled_to_raw, on an array of finite values (identity and linear
+    conversions: ``round(x)`` and ``round((x - offset) / scale)``; Python's round and
+    np.rint both round half to even)."""
+    if signal.conversion == "identity":
+        return np.rint(x).astype(np.int64)
+    return np.rint((x - signal.offset) / signal.scale).astype(np.int64)
 
 
 class MessageLayout:
     """One message's signals, ready for array decode/encode."""
 
-    def __init__(self, message: object) -> None:
+    def __init__(self, message: MessageSpec) -> None:
         self.message = message
-        self.name: str = message.name  # type: ignore[attr-defined]
-        self.frame_id: int = message.frame_id  # type: ignore[attr-defined]
-        self.length: int = message.length  # type: ignore[attr-defined]
-        signals = message.signals  # type: ignore[attr-defined]
-        self.vectorised = not message.is_multiplexed() and all(  # type: ignore[attr-defined]
-            s.byte_order == "little_endian" and not s.conversion.is_float and s.start + s.length <= 64
-            for s in signals
+        self.name = message.name
+        self.frame_id = message.frame_id
+        self.length = message.length
+        self.vectorised = not message.is_multiplexed and all(
+            s.byte_order == "little_endian" and not s.is_float and s.conversion != "linear_integer"
+            and s.start + s.length <= 64
+            for s in message.signals
         )
-        self.signals = {
-            s.name: SignalLayout(s.name, s.start, s.length, s.is_signed, _base(s.conversion), _sna_raw(s))
-            for s in signals
-        }
+        self.signals = {s.name: s for s in message.signals}
 
     @staticmethod
     def words(data: np.ndarray) -> np.ndarray:
@@ -119,29 +91,32 @@ class MessageLayout:
         if not self.vectorised:
             return self._encode_slow(values, sna, n)
         word = np.zeros(n, dtype=np.uint64)
-        for name, lay in self.signals.items():
+        for name, sig in self.signals.items():
             x = values[name]
             mask = sna.get(name)
             if mask is not None and mask.any():
-                raw = lay.to_raw(np.where(mask, 0.0, x))
-                raw = np.where(mask, lay.sna_raw, raw)
+                r = to_raw(sig, np.where(mask, 0.0, x))
+                r = np.where(mask, sig.sna_raw, r)
             else:
-                raw = lay.to_raw(x)
-            bits = raw.astype(np.uint64) & np.uint64((1 << lay.length) - 1)
-            word |= bits << np.uint64(lay.start)
+                r = to_raw(sig, x)
+            bits = r.astype(np.uint64) & np.uint64((1 << sig.length) - 1)
+            word |= bits << np.uint64(sig.start)
         out = word.view(np.uint8).reshape(n, 8).copy()
         if self.length < 8:
             out[:, self.length:] = 0
         return out
 
     def _encode_slow(self, values: dict[str, np.ndarray], sna: dict[str, np.ndarray], n: int) -> np.ndarray:
+        from tiltcan.wire import Codec
+
+        message = Codec().message(self.name)  # cantools' own encoder for layouts not packed here
         out = np.zeros((n, 8), dtype=np.uint8)
         for i in range(n):
             row: dict[str, object] = {}
             for name in self.signals:
                 m = sna.get(name)
                 row[name] = contract.SNA if m is not None and m[i] else float(values[name][i])
-            data = self.message.encode(row, strict=False, padding=False)  # type: ignore[attr-defined]
+            data = message.encode(row, strict=False, padding=False)
             out[i, : len(data)] = np.frombuffer(data, dtype=np.uint8)
         return out
 

@@ -9,7 +9,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from tiltcan.errors import LogFormatError
-from tiltcan.logs.formats import WRITE_SUFFIXES, _suffix
+from tiltcan.logs.suffixes import WRITE_SUFFIXES, checked_suffix
 
 if TYPE_CHECKING:
     from tiltcan.offline.engine import Outputs
@@ -18,7 +18,7 @@ if TYPE_CHECKING:
 class OutputWriter:
     def __init__(self, path: Path | str) -> None:
         self.path = Path(path)
-        self.suffix = _suffix(self.path, WRITE_SUFFIXES, "output log")
+        self.suffix = checked_suffix(self.path, WRITE_SUFFIXES, "output log")
         if not self.path.parent.is_dir():
             raise LogFormatError(f"output log {self.path}: folder {self.path.parent} does not exist")
 
