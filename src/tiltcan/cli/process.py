@@ -77,7 +77,16 @@ def _same_file(a: str, b: str) -> bool:
     return Path(a).resolve() == Path(b).resolve()
 
 
+# The batch engine is one thread per log (and --jobs runs one process per log): OpenBLAS's
+# thread pool, started when numpy is imported, is never used here and costs ~40 ms of CPU
+# per process on a 2-core VM. Set before numpy is first imported; a user's own value wins.
+_BLAS_THREADS = ("OPENBLAS_NUM_THREADS", "1")
+
+
 def _do_process(args: argparse.Namespace) -> int:
+    import os
+
+    os.environ.setdefault(*_BLAS_THREADS)
     from tiltcan.errors import ConfigError, LogFormatError
 
     settings = settings_from_args(args)
