@@ -80,19 +80,20 @@ def test_table_agrees_with_the_codec_and_cantools_conversions():
             assert np.asarray(ours).tolist() == theirs, s.name
 
 
-def test_batch_engine_runs_without_cantools_or_python_can(tmp_path):
+@pytest.mark.parametrize("suffix", [".log", ".blf"])
+def test_batch_engine_runs_without_cantools_or_python_can(tmp_path, suffix):
     """The start-up the batch path saves: neither package is imported by a process run."""
     from tiltcan.logs import FrameWriter
     from tiltcan.sim import simulate
     from tiltcan.sim.logwriter import iter_frames
 
-    src = tmp_path / "in.log"
+    src = tmp_path / f"in{suffix}"
     with FrameWriter(src) as w:
         for f in iter_frames(simulate("bench", seconds=0.5, seed=1)):
             w.write(f)
     code = ("import sys; from tiltcan.cli import main; "
-            f"rc = main(['process', {str(src)!r}, '-o', {str(tmp_path / 'out.log')!r}, '-q']); "
+            f"rc = main(['process', {str(src)!r}, '-o', {str(tmp_path / ('out' + suffix))!r}, '-q']); "
             "print(rc, sorted(m for m in ('can', 'cantools', 'scipy', 'filterpy', 'rich') if m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=tmp_path)
     assert out.stdout.split("\n")[0] == "0 []", out.stdout + out.stderr
-    assert (tmp_path / "out.log").stat().st_size > 0
+    assert (tmp_path / f"out{suffix}").stat().st_size > 1000

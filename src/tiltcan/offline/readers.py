@@ -9,12 +9,12 @@ same frames and fail with the same error. ASC, CSV and TRC go through python-can
 
 from __future__ import annotations
 
-import zlib
 from pathlib import Path
 
 import numpy as np
 
 from tiltcan.errors import LogFormatError
+from tiltcan.offline.blf import read_blf
 from tiltcan.offline.candump import HEX, TS_OK, Parts, gather, line_bounds, parse_candump
 from tiltcan.offline.candump_lines import CSV_HEADER, timestamps
 from tiltcan.offline.frames import FrameArrays
@@ -32,7 +32,7 @@ def read_arrays(path: Path | str) -> FrameArrays:
             if suffix == ".log":
                 arrays = parse_candump(path.read_bytes())
             elif suffix == ".blf":
-                arrays = _read_blf(path)
+                arrays = read_blf(path)
             elif suffix == ".csv":
                 arrays = parse_csv(path.read_bytes())
         except OSError as exc:
@@ -109,74 +109,3 @@ def parse_csv(raw: bytes) -> FrameArrays | None:
     for k, fa in slow:
         parts.add(np.full(len(fa), bad[k]), fa)
     return parts.merged() if parts.frames else fast
-
-
-# BLF object layout (python-can's writer: header v1 + CAN_MESSAGE, 48 bytes, no padding)
-_OBJ_SIZE = 48
-_LOG_CONTAINER = 10
-_CAN_MESSAGE, _CAN_MESSAGE2 = 1, 86
-
-
-def _read_blf(path: Path) -> FrameArrays | None:
-    import struct
-
-    from can.io.blf import BLFReader
-
-    try:
-        reader = BLFReader(str(path))
-    except Exception:  # the streaming reader reports it (same error text)
-        return None
-    try:
-        start = reader.start_timestamp
-        rest = reader.file.read()
-    finally:
-        reader.stop()
-    chunks = []
-    pos = 0
-    while pos + 16 <= len(rest):
-        sig, _hs, _hv, size, kind = struct.unpack_from("<4sHHLL", rest, pos)
-        if sig != b"LOBJ" or size < 32 or pos + size > len(rest):
-            return None
-        if kind == _LOG_CONTAINER:
-            method = struct.unpack_from("<H", rest, pos + 16)[0]
-            body = rest[pos + 32 : pos + size]
-            if method == 0:
-                chunks.append(body)
-            elif method == 2:
-                try:
-                    chunks.append(zlib.decompressobj().decompress(body))
-                except zlib.error:
-                    return None
-            else:
-                return None
-        pos += size + size % 4
-    if pos != len(rest):
-        return None
-    blob = b"".join(chunks)
-    if len(blob) % _OBJ_SIZE:
-        return None
-    objs = np.frombuffer(blob, dtype=np.uint8).reshape(-1, _OBJ_SIZE)
-    n = objs.shape[0]
-    if n == 0:
-        return None
-    head = objs[:, :16].copy().view("<u4")  # sig, hs|hv, size, type
-    if not ((head[:, 0] == 0x4A424F4C) & (head[:, 1] == (1 << 16) | 32) & (head[:, 2] == _OBJ_SIZE)).all():
-        return None
-    if not np.isin(head[:, 3], (_CAN_MESSAGE, _CAN_MESSAGE2)).all():
-        return None
-    tflags = objs[:, 16:20].copy().view("<u4").ravel()
-    ticks = objs[:, 24:32].copy().view("<u8").ravel()
-    if ticks.max() >= 2**53:
-        return None
-    # python-can: float(Decimal(ticks) * 1e-5 or 1e-9) + start; an IEEE division by the
-    # exact 1e5 / 1e9 is the same correctly rounded value
-    t = np.where(tflags == 1, ticks / 1e5, ticks / 1e9) + start
-    channel = objs[:, 32:34].copy().view("<u2").ravel().astype(np.int64) - 1
-    mflags = objs[:, 34]
-    dlc = objs[:, 35].astype(np.int64)
-    can_id = objs[:, 36:40].copy().view("<u4").ravel().astype(np.int64)
-    nbytes = np.minimum(dlc, 8)
-    data = objs[:, 40:48].copy()
-    data[np.arange(8) >= nbytes[:, None]] = 0
-    return FrameArrays(t, can_id & 0x1FFFFFFF, (can_id & 0x80000000) != 0, np.zeros(n, dtype=bool),
-                       (mflags & 0x80) != 0, nbytes, data, int(channel[0]))

@@ -25,8 +25,19 @@ class OutputWriter:
     def write(self, out: "Outputs", channel: object) -> None:
         if self.suffix == ".log":
             self._write_candump(out, channel)
+        elif self.suffix == ".blf":
+            self._write_blf(out, channel)
         else:
             self._write_python_can(out, channel)
+
+    def _write_blf(self, out: "Outputs", channel: object) -> None:
+        """As python-can's BLFWriter (tiltcan.offline.blf), built in memory, written once."""
+        from tiltcan.offline.blf import blf_bytes
+
+        try:
+            self.path.write_bytes(blf_bytes(out.t, out.fid, out.data, channel))
+        except OSError as exc:
+            raise LogFormatError(f"output log {self.path}: cannot write: {exc.strerror or exc}") from exc
 
     def _write_candump(self, out: "Outputs", channel: object) -> None:
         """As python-can's CanutilsLogWriter (channel vcan0 by default, canN for a number,
