@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import contextlib
-import shutil
-import tempfile
 from collections.abc import Iterator
 from pathlib import Path, PurePosixPath
 
@@ -29,6 +27,9 @@ def local_copy(source: str | Path) -> Iterator[Path]:
     if not is_url(source):
         yield Path(source)
         return
+    import shutil
+    import tempfile  # only for URLs: with shutil, ~5 ms of start-up a local run does not pay
+
     fsspec = _fsspec()
     with tempfile.TemporaryDirectory(prefix="tiltcan-") as tmp:
         local = Path(tmp) / PurePosixPath(str(source)).name
@@ -46,6 +47,9 @@ def published(target: str | Path) -> Iterator[Path]:
     if not is_url(target):
         yield Path(target)
         return
+    import shutil
+    import tempfile
+
     fsspec = _fsspec()
     with tempfile.TemporaryDirectory(prefix="tiltcan-") as tmp:
         local = Path(tmp) / PurePosixPath(str(target)).name

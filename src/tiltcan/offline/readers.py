@@ -14,9 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from tiltcan.errors import LogFormatError
-from tiltcan.offline.blf import read_blf
 from tiltcan.offline.candump import HEX, TS_OK, Parts, gather, line_bounds, parse_candump
-from tiltcan.offline.candump_lines import CSV_HEADER, timestamps
 from tiltcan.offline.frames import FrameArrays
 
 __all__ = ["parse_candump", "parse_csv", "read_arrays"]
@@ -32,6 +30,8 @@ def read_arrays(path: Path | str) -> FrameArrays:
             if suffix == ".log":
                 arrays = parse_candump(path.read_bytes())
             elif suffix == ".blf":
+                from tiltcan.offline.blf import read_blf
+
                 arrays = read_blf(path)
             elif suffix == ".csv":
                 arrays = parse_csv(path.read_bytes())
@@ -54,6 +54,8 @@ def parse_csv(raw: bytes) -> FrameArrays | None:
     """python-can's CSV (``T,0xID,ext,remote,error,dlc,base64``) into arrays: rows of
     8-byte standard data frames vectorised, any other row through python-can's CSV reader,
     merged in file order; None if python-can refuses a row (it then reads the file)."""
+    from tiltcan.offline.candump_lines import CSV_HEADER, timestamps
+
     head, sep, body = raw.partition(b"\n")
     if not sep or head.rstrip(b"\r") != CSV_HEADER or not body:
         return None
