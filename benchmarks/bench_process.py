@@ -5,16 +5,24 @@
 1. Real-time factor of ``tiltcan process`` on a 30 s log of three sensors at 1 kHz
    (90,000 frames), end to end as a user runs it (a fresh ``python -m tiltcan`` process,
    start-up included), pinned to one core, for candump ``.log`` and ``.blf``; median of
-   ``--runs``. The streaming engine once, for comparison. Bound 100x, target 1000x.
+   ``--runs``, wall and CPU (user + sys of the child). Measured with the package's
+   bytecode compiled, as an installed wheel has it (``compileall`` into the tree's
+   ``__pycache__``, which git ignores); once without it as well (this environment sets
+   PYTHONDONTWRITEBYTECODE, so an editable tree otherwise compiles ~60 modules per run).
+   The streaming engine once, for comparison. Bound 100x, target 1000x.
 2. Frames per second per core: the same, and warm (in one process, no start-up).
-3. Eight such logs with ``--jobs 1`` and ``--jobs 2`` (bound: jobs 2 <= 0.6 x jobs 1).
+3. Eight such logs with ``--jobs 1`` and ``--jobs 2``, interleaved in pairs; the median of
+   the pairs' ratios (bound: jobs 2 <= 0.6 x jobs 1). Needs an idle second core.
 4. The same eight logs on a Dask ``LocalCluster`` of two workers (``--dask local -j 2``),
    and the cluster's own start-up and shut-down time.
+
+Prints markdown table rows for docs/benchmarks.md, with the load average before and after.
 """
 
 from __future__ import annotations
 
 import argparse
+import compileall
 import os
 import platform
 import resource
@@ -27,11 +35,11 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+PACKAGE = ROOT / "src" / "tiltcan"
 sys.path.insert(0, str(ROOT / "src"))
 
 SECONDS = 30.0
 POT_ID = 0x103
-CPU: list[float] = []  # CPU seconds of the last _timed call's child (median)
 
 
 def _log(tmp: Path) -> tuple[Path, Path, int]:
@@ -62,16 +70,18 @@ def _children_cpu() -> float:
     return r.ru_utime + r.ru_stime
 
 
-def _timed(args: list[str], runs: int, one_core: bool = True) -> float:
-    """Median wall time; the median CPU time (user + sys of the child) goes to CPU[-1]."""
-    times, cpu = [], []
-    for _ in range(runs):
-        c0, t0 = _children_cpu(), time.perf_counter()
-        subprocess.run(_cmd(args, one_core), check=True, cwd=ROOT)
-        times.append(time.perf_counter() - t0)
-        cpu.append(_children_cpu() - c0)
-    CPU.append(statistics.median(cpu))
-    return statistics.median(times)
+def _once(args: list[str], one_core: bool) -> tuple[float, float]:
+    """(wall, CPU) seconds of one fresh ``tiltcan process`` run."""
+    c0, t0 = _children_cpu(), time.perf_counter()
+    subprocess.run(_cmd(args, one_core), check=True, cwd=ROOT)
+    return time.perf_counter() - t0, _children_cpu() - c0
+
+
+def _timed(args: list[str], runs: int, one_core: bool = True) -> tuple[float, float]:
+    """Median wall and median CPU seconds over ``runs`` (one unmeasured warm-up first)."""
+    _once(args, one_core)
+    got = [_once(args, one_core) for _ in range(runs)]
+    return statistics.median(g[0] for g in got), statistics.median(g[1] for g in got)
 
 
 def _warm(path: Path, runs: int) -> float:
@@ -80,6 +90,7 @@ def _warm(path: Path, runs: int) -> float:
 
     settings = load_settings()
     out = path.with_name("warm" + path.suffix)
+    process_log_batch(path, out, settings)
     times = []
     for _ in range(runs):
         t0 = time.perf_counter()
@@ -98,58 +109,95 @@ def _cluster_overhead() -> float:
     return time.perf_counter() - t0
 
 
+def _bytecode(compiled: bool) -> None:
+    """The package's ``__pycache__``: compiled (as installed) or removed (source each run)."""
+    for cache in PACKAGE.rglob("__pycache__"):
+        shutil.rmtree(cache, ignore_errors=True)
+    if compiled:
+        compileall.compile_dir(str(PACKAGE), quiet=1)
+
+
+def _rt(label: str, wall: float, cpu: float, frames: int) -> str:
+    return (f"| {label} | {wall * 1e3:.0f} ms wall = **{SECONDS / wall:.0f}x** real time; "
+            f"CPU {cpu * 1e3:.0f} ms = {SECONDS / cpu:.0f}x | {frames / wall / 1e3:.0f} k frames/s per core |")
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--runs", type=int, default=3, help="runs per figure (median), default 3")
+    parser.add_argument("--runs", type=int, default=5, help="runs per figure (median), default 5")
     parser.add_argument("--no-dask", action="store_true", help="skip the LocalCluster figures")
     args = parser.parse_args(argv)
     runs = args.runs
-    print(f"machine: {platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}; "
-          f"load average {os.getloadavg()[0]:.1f}; medians of {runs} runs")
-    with tempfile.TemporaryDirectory(prefix="tiltcan-bench-") as tmp_s:
-        tmp = Path(tmp_s)
-        log, blf, frames = _log(tmp)
-        print(f"input: {frames} frames, {SECONDS:g} s, three sensors at 1 kHz")
-        floor, floor_cpu = [], []
-        for _ in range(runs):
-            c0, t0 = _children_cpu(), time.perf_counter()
-            subprocess.run([sys.executable, "-c", "import numpy, cantools"], check=True)
-            floor.append(time.perf_counter() - t0)
-            floor_cpu.append(_children_cpu() - c0)
-        print(f"0. start-up floor (python -c 'import numpy, cantools'): {statistics.median(floor):.3f} s, "
-              f"CPU {statistics.median(floor_cpu):.3f} s")
-        for path in (log, blf):
-            t = _timed([str(path), "-o", str(tmp / ("out" + path.suffix))], runs)
-            c = CPU[-1]
-            print(f"1. process {path.suffix:4s} batch, one core, end to end: {t:.3f} s = {SECONDS / t:4.0f}x real time "
-                  f"(bound 100x, target 1000x); CPU {c:.3f} s = {SECONDS / c:4.0f}x; "
-                  f"{frames / t / 1e3:.0f} k frames/s per core")
-        t = _timed([str(log), "-o", str(tmp / "stream.log"), "--engine", "stream"], 1)
-        print(f"   process .log  stream, one core, end to end: {t:.3f} s = {SECONDS / t:4.0f}x real time; "
-              f"CPU {CPU[-1]:.3f} s (1 run)")
-        for path in (log, blf):
-            w = _warm(path, runs)
-            print(f"2. warm (no start-up) {path.suffix:4s}: {w:.3f} s per log = {SECONDS / w:6.0f}x real time, "
-                  f"{frames / w / 1e3:.0f} k frames/s per core")
-        fleet = tmp / "fleet"
-        fleet.mkdir()
-        logs = []
-        for i in range(8):
-            p = fleet / f"log{i}.log"
-            shutil.copyfile(log, p)
-            logs.append(str(p))
-        j1 = _timed([*logs, "-o", str(tmp / "j1"), "--jobs", "1"], runs, one_core=False)
-        j2 = _timed([*logs, "-o", str(tmp / "j2"), "--jobs", "2"], runs, one_core=False)
-        print(f"3. 8 logs: --jobs 1 {j1:.2f} s, --jobs 2 {j2:.2f} s: ratio {j2 / j1:.2f} (bound 0.60)")
-        if not args.no_dask:
-            try:
-                overhead = _cluster_overhead()
-            except ImportError:
-                print("4. skipped: the fleet extra (dask[distributed]) is not installed")
-                return
-            d = _timed([*logs, "-o", str(tmp / "dask"), "--dask", "local", "--jobs", "2"], 1, one_core=False)
-            print(f"4. 8 logs on a LocalCluster of 2 workers: {d:.2f} s (1 run) vs --jobs 2 {j2:.2f} s; "
-                  f"cluster start + first task + shut-down alone: {overhead:.2f} s")
+    had_cache = any(PACKAGE.rglob("__pycache__"))
+    load0 = os.getloadavg()
+    print(f"machine: {platform.machine()} {platform.processor() or ''}, {os.cpu_count()} cores, "
+          f"Python {platform.python_version()}; load average {load0[0]:.1f} {load0[1]:.1f}; medians of {runs} runs")
+    try:
+        with tempfile.TemporaryDirectory(prefix="tiltcan-bench-") as tmp_s:
+            tmp = Path(tmp_s)
+            log, blf, frames = _log(tmp)
+            print(f"input: {frames} frames, {SECONDS:g} s, three sensors at 1 kHz\n")
+            print("| figure (one core, taskset -c 0, end to end incl. start-up) | median | frames/s |")
+            print("|---|---|---|")
+            floor = [_once_floor() for _ in range(runs)]
+            print(f"| start-up floor, `python -c 'import numpy'` | {statistics.median(f[0] for f in floor) * 1e3:.0f}"
+                  f" ms wall, CPU {statistics.median(f[1] for f in floor) * 1e3:.0f} ms | - |")
+            _bytecode(compiled=False)
+            wall, cpu = _timed([str(log), "-o", str(tmp / "out.log")], runs)
+            print(_rt("`process` .log, batch, *without* bytecode (source compiled every run)", wall, cpu, frames))
+            _bytecode(compiled=True)
+            for path in (log, blf):
+                wall, cpu = _timed([str(path), "-o", str(tmp / ("out" + path.suffix))], runs)
+                print(_rt(f"`process` {path.suffix}, batch, bytecode compiled (as installed)", wall, cpu, frames))
+            wall, cpu = _once([str(log), "-o", str(tmp / "stream.log"), "--engine", "stream"], True)
+            print(_rt("`process` .log, streaming engine (1 run)", wall, cpu, frames))
+            for path in (log, blf):
+                w = _warm(path, runs)
+                print(f"| warm, one process, no start-up, {path.suffix} | {w * 1e3:.0f} ms = {SECONDS / w:.0f}x | "
+                      f"{frames / w / 1e3:.0f} k frames/s per core |")
+            _fleet(tmp, log, runs, args.no_dask)
+    finally:
+        _bytecode(compiled=had_cache)
+    load1 = os.getloadavg()
+    print(f"\nload average after: {load1[0]:.1f} {load1[1]:.1f}")
+
+
+def _once_floor() -> tuple[float, float]:
+    c0, t0 = _children_cpu(), time.perf_counter()
+    subprocess.run([sys.executable, "-c", "import numpy"], check=True)
+    return time.perf_counter() - t0, _children_cpu() - c0
+
+
+def _fleet(tmp: Path, log: Path, runs: int, no_dask: bool) -> None:
+    fleet = tmp / "fleet"
+    fleet.mkdir()
+    logs = []
+    for i in range(8):
+        p = fleet / f"log{i}.log"
+        shutil.copyfile(log, p)
+        logs.append(str(p))
+    j1_args = [*logs, "-o", str(tmp / "j1"), "--jobs", "1"]
+    j2_args = [*logs, "-o", str(tmp / "j2"), "--jobs", "2"]
+    _once(j1_args, False)
+    _once(j2_args, False)
+    pairs = [(_once(j1_args, False), _once(j2_args, False)) for _ in range(runs)]
+    j1 = statistics.median(p[0][0] for p in pairs)
+    j2 = statistics.median(p[1][0] for p in pairs)
+    ratio = statistics.median(p[1][0] / p[0][0] for p in pairs)
+    c1 = statistics.median(p[0][1] for p in pairs)
+    c2 = statistics.median(p[1][1] for p in pairs)
+    print(f"| 8 logs, `--jobs 1` vs `--jobs 2` (interleaved pairs) | {j1:.2f} s vs {j2:.2f} s wall: ratio "
+          f"**{ratio:.2f}** (bound 0.60); CPU {c1:.2f} vs {c2:.2f} s | - |")
+    if no_dask:
+        return
+    try:
+        overhead = _cluster_overhead()
+    except ImportError:
+        print("| LocalCluster | skipped: the fleet extra (dask[distributed]) is not installed | - |")
+        return
+    d, _ = _once([*logs, "-o", str(tmp / "dask"), "--dask", "local", "--jobs", "2"], False)
+    print(f"| 8 logs on a LocalCluster of 2 workers (`--dask local -j 2`, 1 run) | {d:.2f} s vs {j2:.2f} s for "
+          f"`--jobs 2`; cluster start + first task + shut-down alone {overhead:.2f} s | - |")
 
 
 if __name__ == "__main__":
