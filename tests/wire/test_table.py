@@ -44,8 +44,10 @@ def test_a_stale_or_foreign_generated_file_is_not_used(tmp_path, monkeypatch):
     doc["dbc_sha256"] = "0" * 64
     stale.write_text(json.dumps(doc))
     monkeypatch.setattr(table_module, "GENERATED", stale)
+    monkeypatch.setattr(table_module, "_LOADED", {})
     assert load_table(DBC).source == "cantools"
     stale.write_text("not json")
+    monkeypatch.setattr(table_module, "_LOADED", {})
     assert load_table(DBC).source == "cantools"
 
 

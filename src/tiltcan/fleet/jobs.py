@@ -133,12 +133,22 @@ def _completed(jobs: list[tuple[str, str]], settings: "Settings", engine: str,
 
 
 def _preload(engine: str) -> None:
+    """What every job needs, done once before the workers fork (they inherit it), and the
+    heap frozen so the collector does not copy the inherited pages into each worker."""
+    import gc
+
     if engine == "stream":
-        import tiltcan.logs  # noqa: F401
+        import tiltcan.logs.process  # noqa: F401
     else:
         import tiltcan.estimation.batch  # noqa: F401
         import tiltcan.offline.engine  # noqa: F401
         import tiltcan.offline.writers  # noqa: F401
+        from tiltcan.offline.candump import preload
+        from tiltcan.wire.table import load_table
+
+        preload()
+        load_table()
+    gc.freeze()
 
 
 def failed(results: Iterable[LogResult]) -> list[LogResult]:

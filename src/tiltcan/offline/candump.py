@@ -107,6 +107,11 @@ def _pair_table() -> np.ndarray:
     return _PAIRS[0]
 
 
+def preload() -> None:
+    """Build the lookup tables now (before a process pool forks)."""
+    _pair_table()
+
+
 def _channel(raw: bytes, start: int, stop: int) -> object:
     name = raw[start:stop].decode("ascii", "replace")
     return int(name) if name.isdigit() else name

@@ -175,24 +175,33 @@ def _generated(sha: str) -> WireTable | None:
     return _from_json(doc, "generated")
 
 
+_LOADED: dict[tuple[str, int, int], WireTable] = {}  # per process: (path, size, mtime) -> table
+
+
 def load_table(dbc: Path | str | None = None) -> WireTable:
-    """The DBC's table: the generated file when its hash matches, else through cantools."""
+    """The DBC's table: the generated file when its hash matches, else through cantools
+    (kept per process while the file's size and modification time stay the same)."""
     from tiltcan.errors import DatabaseError
     from tiltcan.resources import dbc_path
 
     path = Path(dbc) if dbc is not None else dbc_path()
     try:
+        st = path.stat()
+        key = (str(path), st.st_size, st.st_mtime_ns)
+        if key in _LOADED:
+            return _LOADED[key]
         sha = sha256_of(path)
     except FileNotFoundError as exc:
         raise DatabaseError(f"DBC {path}: no such file") from exc
     except OSError as exc:
         raise DatabaseError(f"DBC {path}: cannot read: {exc.strerror or exc}") from exc
     table = _generated(sha)
-    if table is not None:
-        return table
-    from tiltcan.wire.codec import load_database
+    if table is None:
+        from tiltcan.wire.codec import load_database
 
-    return from_database(load_database(path), sha)
+        table = from_database(load_database(path), sha)
+    _LOADED[key] = table
+    return table
 
 
 def main(argv: list[str] | None = None) -> int:
