@@ -9,7 +9,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from tiltcan.errors import LogFormatError
-from tiltcan.logs.formats import WRITE_SUFFIXES, _suffix
+from tiltcan.logs.suffixes import WRITE_SUFFIXES, checked_suffix
 
 if TYPE_CHECKING:
     from tiltcan.offline.engine import Outputs
@@ -18,15 +18,26 @@ if TYPE_CHECKING:
 class OutputWriter:
     def __init__(self, path: Path | str) -> None:
         self.path = Path(path)
-        self.suffix = _suffix(self.path, WRITE_SUFFIXES, "output log")
+        self.suffix = checked_suffix(self.path, WRITE_SUFFIXES, "output log")
         if not self.path.parent.is_dir():
             raise LogFormatError(f"output log {self.path}: folder {self.path.parent} does not exist")
 
     def write(self, out: "Outputs", channel: object) -> None:
         if self.suffix == ".log":
             self._write_candump(out, channel)
+        elif self.suffix == ".blf":
+            self._write_blf(out, channel)
         else:
             self._write_python_can(out, channel)
+
+    def _write_blf(self, out: "Outputs", channel: object) -> None:
+        """As python-can's BLFWriter (tiltcan.offline.blf), built in memory, written once."""
+        from tiltcan.offline.blf import blf_bytes
+
+        try:
+            self.path.write_bytes(blf_bytes(out.t, out.fid, out.data, channel))
+        except OSError as exc:
+            raise LogFormatError(f"output log {self.path}: cannot write: {exc.strerror or exc}") from exc
 
     def _write_candump(self, out: "Outputs", channel: object) -> None:
         """As python-can's CanutilsLogWriter (channel vcan0 by default, canN for a number,
