@@ -12,7 +12,10 @@
    The streaming engine once, for comparison. Bound 100x, target 1000x.
 2. Frames per second per core: the same, and warm (in one process, no start-up).
 3. Eight such logs with ``--jobs 1`` and ``--jobs 2``, interleaved in pairs; the median of
-   the pairs' ratios (bound: jobs 2 <= 0.6 x jobs 1). Needs an idle second core.
+   the pairs' ratios (bound: jobs 2 <= 0.6 x jobs 1). Needs an idle second core. Then the
+   same with eight fleet-sized logs of ``--fleet-seconds`` (default 300 s, 1.2 M frames
+   each): with 30 s logs the ~0.2 s start-up, paid once either way, is worth more than
+   two logs' work, which bounds the ratio below by ~0.6 whatever the scaling.
 4. The same eight logs on a Dask ``LocalCluster`` of two workers (``--dask local -j 2``),
    and the cluster's own start-up and shut-down time.
 
@@ -42,20 +45,22 @@ SECONDS = 30.0
 POT_ID = 0x103
 
 
-def _log(tmp: Path) -> tuple[Path, Path, int]:
+def _log(tmp: Path, seconds: float = SECONDS, blf: bool = True) -> tuple[Path, Path | None, int]:
     from tiltcan.logs import FrameWriter
     from tiltcan.sim import simulate
     from tiltcan.sim.logwriter import iter_frames
 
-    frames = [f for f in iter_frames(simulate("bench", seconds=SECONDS, seed=1)) if f.arbitration_id != POT_ID]
-    paths = []
-    for suffix in (".log", ".blf"):
-        p = tmp / f"bench{suffix}"
+    frames = [f for f in iter_frames(simulate("bench", seconds=seconds, seed=1)) if f.arbitration_id != POT_ID]
+    paths: list[Path | None] = []
+    for suffix in (".log", ".blf") if blf else (".log",):
+        p = tmp / f"bench{seconds:g}s{suffix}"
         with FrameWriter(p) as w:
             for f in frames:
                 w.write(f)
         paths.append(p)
-    return paths[0], paths[1], len(frames)
+    if not blf:
+        paths.append(None)
+    return paths[0], paths[1], len(frames)  # type: ignore[return-value]
 
 
 def _cmd(args: list[str], one_core: bool) -> list[str]:
@@ -126,6 +131,8 @@ def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--runs", type=int, default=5, help="runs per figure (median), default 5")
     parser.add_argument("--no-dask", action="store_true", help="skip the LocalCluster figures")
+    parser.add_argument("--fleet-seconds", type=float, default=300.0,
+                        help="length of each of the 8 fleet-sized logs for the jobs 1 vs 2 figure (0: skip), default 300")
     args = parser.parse_args(argv)
     runs = args.runs
     had_cache = any(PACKAGE.rglob("__pycache__"))
@@ -156,6 +163,10 @@ def main(argv: list[str] | None = None) -> None:
                 print(f"| warm, one process, no start-up, {path.suffix} | {w * 1e3:.0f} ms = {SECONDS / w:.0f}x | "
                       f"{frames / w / 1e3:.0f} k frames/s per core |")
             _fleet(tmp, log, runs, args.no_dask)
+            if args.fleet_seconds > 0:
+                long_log, _, long_frames = _log(tmp, args.fleet_seconds, blf=False)
+                _scaling(tmp / "long", long_log, max(3, runs // 2), f"8 logs of {args.fleet_seconds:g} s "
+                         f"({long_frames / 1e6:.1f} M frames each)")
     finally:
         _bytecode(compiled=had_cache)
     load1 = os.getloadavg()
@@ -168,16 +179,16 @@ def _once_floor() -> tuple[float, float]:
     return time.perf_counter() - t0, _children_cpu() - c0
 
 
-def _fleet(tmp: Path, log: Path, runs: int, no_dask: bool) -> None:
-    fleet = tmp / "fleet"
-    fleet.mkdir()
+def _scaling(folder: Path, log: Path, runs: int, label: str) -> float:
+    """8 copies of ``log``, ``--jobs 1`` vs ``--jobs 2`` in interleaved pairs; prints the row, returns j2's wall."""
+    folder.mkdir()
     logs = []
     for i in range(8):
-        p = fleet / f"log{i}.log"
+        p = folder / f"log{i}.log"
         shutil.copyfile(log, p)
         logs.append(str(p))
-    j1_args = [*logs, "-o", str(tmp / "j1"), "--jobs", "1"]
-    j2_args = [*logs, "-o", str(tmp / "j2"), "--jobs", "2"]
+    j1_args = [*logs, "-o", str(folder / "j1"), "--jobs", "1"]
+    j2_args = [*logs, "-o", str(folder / "j2"), "--jobs", "2"]
     _once(j1_args, False)
     _once(j2_args, False)
     pairs = [(_once(j1_args, False), _once(j2_args, False)) for _ in range(runs)]
@@ -186,8 +197,14 @@ def _fleet(tmp: Path, log: Path, runs: int, no_dask: bool) -> None:
     ratio = statistics.median(p[1][0] / p[0][0] for p in pairs)
     c1 = statistics.median(p[0][1] for p in pairs)
     c2 = statistics.median(p[1][1] for p in pairs)
-    print(f"| 8 logs, `--jobs 1` vs `--jobs 2` (interleaved pairs) | {j1:.2f} s vs {j2:.2f} s wall: ratio "
+    print(f"| {label}, `--jobs 1` vs `--jobs 2` ({runs} interleaved pairs) | {j1:.2f} s vs {j2:.2f} s wall: ratio "
           f"**{ratio:.2f}** (bound 0.60); CPU {c1:.2f} vs {c2:.2f} s | - |")
+    return j2
+
+
+def _fleet(tmp: Path, log: Path, runs: int, no_dask: bool) -> None:
+    j2 = _scaling(tmp / "fleet", log, runs, "8 logs of 30 s")
+    logs = sorted(str(p) for p in (tmp / "fleet").glob("log*.log"))
     if no_dask:
         return
     try:

@@ -29,6 +29,9 @@ FIELDS = Estimates._fields
 _KIND = {"pendulum": 0, "gyro": 1, "accel": 2}
 TWIN_TOLERANCE_DEG = 1e-9  # tests/estimation/test_batch.py: twins vs the streaming bank
 _ENCODED = ("accel", "pendulum", "alg1", "alg2", "alg3", "kalman", "rate", "gyro_bias")
+# computed by the twins with the stream's own float operations (bit-identical, tested in
+# tests/logs/test_batch_exact_fields.py): no rounding boundary can split them
+_EXACT = frozenset({"accel", "pendulum"})
 _SCALE = 0.001  # deg and deg/s of TiltEstimate, TiltAlgorithms*, DiagGyroBias
 
 
@@ -102,6 +105,8 @@ def _clear_of_boundaries(est: np.ndarray) -> bool:
     """True if no encoded value is within the twins' tolerance of a rounding boundary."""
     margin = 2 * TWIN_TOLERANCE_DEG / _SCALE
     for name in _ENCODED:
+        if name in _EXACT:
+            continue
         x = est[:, FIELDS.index(name)]
         x = x[np.isfinite(x)] / _SCALE
         if (np.abs(x - np.floor(x) - 0.5) < margin).any():

@@ -17,7 +17,7 @@ from typing import Any, Callable, Iterable, Sequence
 import numpy as np
 from numpy.typing import NDArray
 
-from tiltcan.estimation.algorithms import DEG, RAD
+from tiltcan.estimation.algorithms import DEG, RAD, accel_tilt
 from tiltcan.estimation.batch.core import (
     Z_ALG3, Z_FIXED, Z_MODEL, Blocks, CoreSet, CoreTrace, blocks, run_core, schedule,
 )
@@ -26,6 +26,17 @@ from tiltcan.estimation.batch.inputs import ACCEL, GYRO, PENDULUM, BatchInputs
 from tiltcan.estimation.batch.output_filter import filter_held
 from tiltcan.estimation.batch.result import ANGLES, VALUES, BatchResult, take
 from tiltcan.estimation.settings import MEASUREMENTS, EstimationSettings
+
+
+def accel_tilts(ax: NDArray[np.float64], ay: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Eq. (1) per sample with the streaming bank's own scalar ``accel_tilt`` (libm's atan2).
+
+    numpy's arctan2 differs from it in the last bit on some inputs; with the very same
+    function the accelerometer tilt is bit-identical to the stream's, so the batch engine
+    never has to fall back to the stream for a value of it near a rounding boundary
+    (~0.1 us per sample)."""
+    return np.fromiter(map(accel_tilt, ax.tolist(), ay.tolist()), dtype=np.float64, count=ax.size)
+
 
 Array = NDArray[np.float64]
 Index = NDArray[np.int64]
@@ -81,7 +92,7 @@ class BatchBank:
         self.t = np.concatenate([inputs.pendulum_t, inputs.gyro_t, inputs.accel_t, inputs.other_t])[rows]
         self.p_t, self.p_phi = inputs.pendulum_t[pm], inputs.pendulum_deg[pm]
         self.g_t, self.g_r = inputs.gyro_t[gm], inputs.gyro_dps[gm]
-        self.a_theta = np.arctan2(inputs.accel_x[am], inputs.accel_y[am]) * RAD  # eq. 1
+        self.a_theta = accel_tilts(inputs.accel_x[am], inputs.accel_y[am])  # eq. 1
         self.is_p = used & (kind == PENDULUM)
         self.is_g = used & (kind == GYRO)
         self.is_a = used & (kind == ACCEL)

@@ -1,0 +1,57 @@
+"""The estimates the batch engine exempts from its rounding-boundary check
+(``tiltcan.offline.estimates._EXACT``) are bit-identical to the streaming bank's.
+
+The engine uses its twins only when no encoded value lies within the twins' tolerance of a
+rounding boundary; otherwise it replays the whole log through the stream. On long logs some
+tick nearly always lies that close for some value (a 300 s log has ~30,000 ticks per
+signal), so a value the twins compute with other float operations would send fleet-sized
+logs down the slow path. The exemption is sound only if these values are *equal*, not
+close: that is tested here against the stream on every sample of several scenarios.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from tiltcan.config import load_settings
+from tiltcan.estimation.algorithms import accel_tilt
+from tiltcan.estimation.batch.run import accel_tilts
+from tiltcan.logs import FrameWriter
+from tiltcan.offline import estimates
+from tiltcan.offline.engine import ticks
+from tiltcan.offline.inputs import run_inputs
+from tiltcan.offline.plan import BatchPlan
+from tiltcan.offline.readers import read_arrays
+from tiltcan.sim import simulate
+from tiltcan.sim.logwriter import iter_frames
+
+
+def test_accel_tilt_per_sample_is_the_streams_scalar_function() -> None:
+    rng = np.random.default_rng(11)
+    ax = np.concatenate([rng.normal(0, 5, 20000), [0.0, -0.0, 9.81, -9.81, 1e-300]])
+    ay = np.concatenate([rng.normal(9.81, 3, 20000), [9.81, -9.81, 0.0, -0.0, -1e-300]])
+    want = np.array([accel_tilt(x, y) for x, y in zip(ax.tolist(), ay.tolist())])
+    assert np.array_equal(accel_tilts(ax, ay), want)
+
+
+@pytest.mark.parametrize("scenario, seed", [("bench", 1), ("rider-lean", 2), ("faults", 3)])
+def test_exempt_fields_equal_the_stream_exactly(tmp_path: Path, scenario: str, seed: int) -> None:
+    log = tmp_path / "in.log"
+    with FrameWriter(log) as w:
+        for f in iter_frames(simulate(scenario, seconds=8, seed=seed)):
+            w.write(f)
+    settings = load_settings()
+    fa = read_arrays(log)
+    pipe = BatchPlan(settings)
+    inputs = run_inputs(fa, pipe)
+    _, fed, _ = ticks(pipe, fa, inputs.start)
+    twins, _, used = estimates.sample_estimates(settings.estimation, inputs.streams, fed, "twins")
+    stream, _, _ = estimates.sample_estimates(settings.estimation, inputs.streams, fed, "replay")
+    assert used == "twins"
+    for name in sorted(estimates._EXACT):
+        i = estimates.FIELDS.index(name)
+        assert np.array_equal(twins[:, i], stream[:, i], equal_nan=True), name
+        assert np.isfinite(stream[:, i]).sum() > 100, name
