@@ -55,3 +55,39 @@ def test_exempt_fields_equal_the_stream_exactly(tmp_path: Path, scenario: str, s
         i = estimates.FIELDS.index(name)
         assert np.array_equal(twins[:, i], stream[:, i], equal_nan=True), name
         assert np.isfinite(stream[:, i]).sum() > 100, name
+
+
+def test_a_tick_near_a_boundary_replays_the_stream_up_to_it_only(tmp_path: Path, monkeypatch) -> None:
+    """The ticks up to the last uncertain one come from the stream, the rest from the twins."""
+    log = tmp_path / "in.log"
+    with FrameWriter(log) as w:
+        for f in iter_frames(simulate("bench", seconds=6, seed=4)):
+            w.write(f)
+    settings = load_settings()
+    fa = read_arrays(log)
+    pipe = BatchPlan(settings)
+    inputs = run_inputs(fa, pipe)
+    _, fed, _ = ticks(pipe, fa, inputs.start)
+    twins, twins_asin, _ = estimates.sample_estimates(settings.estimation, inputs.streams, fed, "twins")
+    stream, stream_asin, _ = estimates.sample_estimates(settings.estimation, inputs.streams, fed, "replay")
+    mid = fed.size // 2
+    kalman = estimates.FIELDS.index("kalman")
+    assert not np.array_equal(twins[:, kalman], stream[:, kalman], equal_nan=True)  # the halves can be told apart
+    monkeypatch.setattr(estimates, "_last_near_boundary", lambda est: mid)
+    est, asin, used = estimates.sample_estimates(settings.estimation, inputs.streams, fed, "auto")
+    assert used == "replay+twins"
+    assert np.array_equal(est[: mid + 1], stream[: mid + 1], equal_nan=True)
+    assert np.array_equal(est[mid + 1 :], twins[mid + 1 :], equal_nan=True)
+    assert np.array_equal(asin, np.concatenate([stream_asin[: mid + 1], twins_asin[mid + 1 :]]))
+
+
+def test_the_boundary_search_finds_the_last_uncertain_tick() -> None:
+    est = np.full((6, len(estimates.FIELDS)), 0.25 * estimates._SCALE)
+    half = 0.5 * estimates._SCALE
+    est[1, estimates.FIELDS.index("alg2")] = 3 * estimates._SCALE + half  # exactly on a boundary
+    est[4, estimates.FIELDS.index("kalman")] = -7 * estimates._SCALE + half + 1e-13
+    est[5, estimates.FIELDS.index("accel")] = half  # exact field: never uncertain
+    est[5, estimates.FIELDS.index("alg1")] = np.nan
+    assert estimates._last_near_boundary(est) == 4
+    est[4, estimates.FIELDS.index("kalman")] = -7 * estimates._SCALE + half + 1e-6  # 1e-3 LSB away: certain
+    assert estimates._last_near_boundary(est) == 1

@@ -66,8 +66,16 @@ def sample_estimates(settings: "EstimationSettings", streams: "dict[str, InputSt
     fed_before = np.searchsorted(ev.index, ticks_at, side="left")  # events fed before each tick
     if engine != "replay":
         twin = _twins(settings, ev, fed_before)
-        if twin is not None and (engine == "twins" or _clear_of_boundaries(twin[0])):
-            return twin[0], twin[1], "twins"
+        if twin is not None:
+            last = -1 if engine == "twins" else _last_near_boundary(twin[0])
+            if last < 0:
+                return twin[0], twin[1], "twins"
+            # the stream up to the last tick whose value the twins cannot round with certainty;
+            # after it the twins' values round as the stream's do
+            head, head_asin = _replay(settings, ev, fed_before[: last + 1])
+            est, asin = twin
+            est[: last + 1], asin[: last + 1] = head, head_asin
+            return est, asin, "replay" if last + 1 == fed_before.size else "replay+twins"
     est, asin = _replay(settings, ev, fed_before)
     return est, asin, "replay"
 
@@ -101,17 +109,20 @@ def _twins(settings: "EstimationSettings", ev: _Events,
     return est, asin
 
 
-def _clear_of_boundaries(est: np.ndarray) -> bool:
-    """True if no encoded value is within the twins' tolerance of a rounding boundary."""
+def _last_near_boundary(est: np.ndarray) -> int:
+    """The last tick at which an encoded value lies within the twins' tolerance of a
+    rounding boundary (-1: none); there the stream alone decides the bytes."""
     margin = 2 * TWIN_TOLERANCE_DEG / _SCALE
+    last = -1
     for name in _ENCODED:
         if name in _EXACT:
             continue
-        x = est[:, FIELDS.index(name)]
-        x = x[np.isfinite(x)] / _SCALE
-        if (np.abs(x - np.floor(x) - 0.5) < margin).any():
-            return False
-    return True
+        x = est[:, FIELDS.index(name)] / _SCALE
+        with np.errstate(invalid="ignore"):
+            near = np.flatnonzero(np.abs(x - np.floor(x) - 0.5) < margin)  # nan compares False
+        if near.size:
+            last = max(last, int(near[-1]))
+    return last
 
 
 def _replay(settings: "EstimationSettings", ev: _Events, fed_before: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
