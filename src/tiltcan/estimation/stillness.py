@@ -24,9 +24,12 @@ period of length T:
   (``pendulum_floor``) when nothing dithers the encoder, and in vibration an offset of
   about its own jitter (the swing rectifies), which no averaging removes.
 
-The output is their inverse-variance mean plus the bias-corrected gyro's turn since the
-last block, so the first instant of motion is followed by the gyro at once. When
-stillness ends, the filter is re-seeded with that estimate and the still bias. Without a
+The output is their inverse-variance mean. The bias-corrected gyro's turn since the last
+block is not added to it: while still the true rate is 0, so that turn is the gyro's
+angle random walk (n_g^2 tau / 2: 0.0008 deg RMS over a 0.1 s block at 0.005 deg/s/sqrt(Hz),
+as large as the whole still estimate's error on a 16-bit encoder) and its bias drift.
+It decides when stillness ends (``angle_tol``), and when it does, the filter is
+re-seeded with the still estimate plus that turn and the still bias. Without a
 calibration (``accel.calibrated`` false) only the filter's own average is used.
 """
 
@@ -304,5 +307,6 @@ class StillFusion:
 
     @property
     def output(self) -> float:
-        """The still estimate now (nan when not still)."""
-        return self.angle + self._turn if self.still else math.nan  # nan angle: not yet estimable
+        """The still estimate now (nan when not still): the turn since the last block is noise
+        while still (see the module's docstring); it enters the exit state only."""
+        return self.angle if self.still else math.nan  # nan angle: not yet estimable
