@@ -134,3 +134,20 @@ def test_a_drift_slower_than_the_rate_tolerance_is_followed() -> None:
     truth = r.truth_at(t)
     late = t > 10.0
     assert np.max(np.abs(ad[late] - truth[late])) < 0.05
+
+
+def test_a_still_output_does_not_carry_the_gyros_random_walk() -> None:
+    # rig C (16-bit, a count 0.0055 deg), no vibration: the encoder's cell alone is 0.0018 deg
+    # off at 7.5 deg. While still the true rate is 0, so the gyro's turn within a 0.1 s block
+    # is noise (n^2 tau / 2: ~0.0008 deg RMS); the still output changes only when a block
+    # closes (at most 10 distinct values a second), and its error stays below the cell's
+    rig = RIGS[2]
+    r = Case("static", "hold10s@7.5", "none", rig, 7, 14.0).simulate()
+    t, ad, pe, still = _replay(_settings(r, rig.encoder_bits, _calibrated(rig.rig, rig.encoder_bits)), r)
+    truth = r.truth_at(t)
+    m = (t > 4.0) & still
+    assert m.sum() > 0.9 * (t > 4.0).sum()
+    seconds = t[m][-1] - t[m][0]
+    changes = int(np.count_nonzero(np.diff(ad[m])))
+    assert changes <= 10.0 * seconds + 2, (changes, seconds)
+    assert _rms(ad[m] - truth[m]) < _rms(pe[m] - truth[m]), (_rms(ad[m] - truth[m]), _rms(pe[m] - truth[m]))
