@@ -29,6 +29,20 @@ from tiltcan.sim import simulate
 from tiltcan.sim.logwriter import iter_frames
 
 
+def _streams_and_ticks(tmp_path: Path, scenario: str, seconds: float, seed: int):
+    """(settings, the input streams, events fed before each tick) of a simulated log, as the engine sees it."""
+    log = tmp_path / "in.log"
+    with FrameWriter(log) as w:
+        for f in iter_frames(simulate(scenario, seconds=seconds, seed=seed)):
+            w.write(f)
+    settings = load_settings()
+    fa = read_arrays(log)
+    pipe = BatchPlan(settings)
+    inputs = run_inputs(fa, pipe)
+    _, fed, _ = ticks(pipe, fa, inputs.start)
+    return settings, inputs.streams, fed
+
+
 def test_accel_tilt_per_sample_is_the_streams_scalar_function() -> None:
     rng = np.random.default_rng(11)
     ax = np.concatenate([rng.normal(0, 5, 20000), [0.0, -0.0, 9.81, -9.81, 1e-300]])
@@ -39,17 +53,9 @@ def test_accel_tilt_per_sample_is_the_streams_scalar_function() -> None:
 
 @pytest.mark.parametrize("scenario, seed", [("bench", 1), ("rider-lean", 2), ("faults", 3)])
 def test_exempt_fields_equal_the_stream_exactly(tmp_path: Path, scenario: str, seed: int) -> None:
-    log = tmp_path / "in.log"
-    with FrameWriter(log) as w:
-        for f in iter_frames(simulate(scenario, seconds=8, seed=seed)):
-            w.write(f)
-    settings = load_settings()
-    fa = read_arrays(log)
-    pipe = BatchPlan(settings)
-    inputs = run_inputs(fa, pipe)
-    _, fed, _ = ticks(pipe, fa, inputs.start)
-    twins, _, used = estimates.sample_estimates(settings.estimation, inputs.streams, fed, "twins")
-    stream, _, _ = estimates.sample_estimates(settings.estimation, inputs.streams, fed, "replay")
+    settings, streams, fed = _streams_and_ticks(tmp_path, scenario, 8, seed)
+    twins, _, used = estimates.sample_estimates(settings.estimation, streams, fed, "twins")
+    stream, _, _ = estimates.sample_estimates(settings.estimation, streams, fed, "replay")
     assert used == "twins"
     for name in sorted(estimates._EXACT):
         i = estimates.FIELDS.index(name)
@@ -59,22 +65,14 @@ def test_exempt_fields_equal_the_stream_exactly(tmp_path: Path, scenario: str, s
 
 def test_a_tick_near_a_boundary_replays_the_stream_up_to_it_only(tmp_path: Path, monkeypatch) -> None:
     """The ticks up to the last uncertain one come from the stream, the rest from the twins."""
-    log = tmp_path / "in.log"
-    with FrameWriter(log) as w:
-        for f in iter_frames(simulate("bench", seconds=6, seed=4)):
-            w.write(f)
-    settings = load_settings()
-    fa = read_arrays(log)
-    pipe = BatchPlan(settings)
-    inputs = run_inputs(fa, pipe)
-    _, fed, _ = ticks(pipe, fa, inputs.start)
-    twins, twins_asin, _ = estimates.sample_estimates(settings.estimation, inputs.streams, fed, "twins")
-    stream, stream_asin, _ = estimates.sample_estimates(settings.estimation, inputs.streams, fed, "replay")
+    settings, streams, fed = _streams_and_ticks(tmp_path, "bench", 6, 4)
+    twins, twins_asin, _ = estimates.sample_estimates(settings.estimation, streams, fed, "twins")
+    stream, stream_asin, _ = estimates.sample_estimates(settings.estimation, streams, fed, "replay")
     mid = fed.size // 2
     kalman = estimates.FIELDS.index("kalman")
     assert not np.array_equal(twins[:, kalman], stream[:, kalman], equal_nan=True)  # the halves can be told apart
     monkeypatch.setattr(estimates, "_last_near_boundary", lambda est: mid)
-    est, asin, used = estimates.sample_estimates(settings.estimation, inputs.streams, fed, "auto")
+    est, asin, used = estimates.sample_estimates(settings.estimation, streams, fed, "auto")
     assert used == "replay+twins"
     assert np.array_equal(est[: mid + 1], stream[: mid + 1], equal_nan=True)
     assert np.array_equal(est[mid + 1 :], twins[mid + 1 :], equal_nan=True)

@@ -13,27 +13,16 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
-from tiltcan.errors import DatabaseError
 from tiltcan.pipeline.diagnostics import Counters
 from tiltcan.pipeline.inputs import InputStore
 from tiltcan.pipeline.schedule import OutputSchedule
+from tiltcan.pipeline.tables import ALGORITHM_SIGNALS, USED_INPUTS, output_periods
 from tiltcan.wire.table import MessageSpec, WireTable, load_table
 
 if TYPE_CHECKING:
     from tiltcan.config import Settings
     from tiltcan.wire.table import SignalSpec
 
-# Pipeline's tables (tiltcan/pipeline/pipeline.py): output groups and their cycle-time keys,
-# the estimate each TiltAlgorithms signal carries, the inputs the estimators use.
-GROUP_OF_PREFIX = (
-    ("TiltEstimate", "estimate_cycle_ms"),
-    ("TiltAlgorithms", "algorithms_cycle_ms"),
-    ("TiltDiag", "diag_cycle_ms"),
-    ("TiltParams", "params_cycle_ms"),
-)
-ALGORITHM_SIGNALS = {"TiltAccel": "accel", "TiltPendulum": "pendulum", "TiltAlg1": "alg1",
-                     "TiltAlg2": "alg2", "TiltAlg3": "alg3", "TiltKalman": "kalman"}
-USED_INPUTS = frozenset({"pendulum", "gyro", "accel"})
 
 # Per output signal: (name, minimum, maximum, sent for nan/inf is SNA)
 Clamp = tuple[str, float, float, bool]
@@ -55,16 +44,7 @@ class BatchPlan:
         self.optional = USED_INPUTS - self.needed
 
     def _periods(self, settings: "Settings") -> dict[str, float]:
-        periods = {}
-        for message in self.table.messages:
-            for prefix, key in GROUP_OF_PREFIX:
-                if message.name.startswith(prefix):
-                    override = getattr(settings.outputs, key)
-                    ms = override if override > 0 else message.cycle_time
-                    if not ms:
-                        raise DatabaseError(f"DBC message {message.name} has no GenMsgCycleTime")
-                    periods[message.name] = ms / 1000.0
-        return periods
+        return output_periods(self.table.messages, settings.outputs)
 
     def message(self, name: str) -> MessageSpec:
         return self.table.message(name)

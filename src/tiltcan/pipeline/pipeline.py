@@ -16,7 +16,7 @@ from typing import Callable, Iterable, Iterator
 import can
 
 from typing import TYPE_CHECKING
-from tiltcan.errors import DatabaseError, FrameError
+from tiltcan.errors import FrameError
 from tiltcan.estimation import EstimatorBank, Estimates, requires
 from tiltcan.pipeline.diagnostics import Counters, saturate
 from tiltcan.pipeline.inputs import INPUT_MESSAGE, InputStore
@@ -24,29 +24,15 @@ from tiltcan.pipeline.schedule import OutputSchedule
 from tiltcan.pipeline import turn as turn_diag
 from tiltcan.supervision import supervisor as _supervision
 from tiltcan.wire import Codec
+from tiltcan.pipeline.tables import ALGORITHM_SIGNALS as _ALGORITHM_SIGNALS
+from tiltcan.pipeline.tables import USED_INPUTS as _USED_INPUTS
+from tiltcan.pipeline.tables import output_periods
 from tiltcan.wire.contract import TILT_STATUS
 from tiltcan.wire.e2e import CounterVerdict
 
 if TYPE_CHECKING:
     from tiltcan.config import Settings
 
-# Output messages by group, and the setting that may override their cycle time.
-_GROUP_OF_PREFIX = (
-    ("TiltEstimate", "estimate_cycle_ms"),
-    ("TiltAlgorithms", "algorithms_cycle_ms"),
-    ("TiltDiag", "diag_cycle_ms"),
-    ("TiltParams", "params_cycle_ms"),
-)
-# Which estimate each TiltAlgorithms signal carries.
-_ALGORITHM_SIGNALS = {
-    "TiltAccel": "accel",
-    "TiltPendulum": "pendulum",
-    "TiltAlg1": "alg1",
-    "TiltAlg2": "alg2",
-    "TiltAlg3": "alg3",
-    "TiltKalman": "kalman",
-}
-_USED_INPUTS = frozenset({"pendulum", "gyro", "accel"})  # pot is a reference only
 _BITS16 = 16
 _BITS8 = 8
 _isfinite = math.isfinite
@@ -98,16 +84,7 @@ class Pipeline:
     # -- configuration -----------------------------------------------------------
 
     def _periods(self, settings: Settings) -> dict[str, float]:
-        periods = {}
-        for message in self.codec.db.messages:
-            for prefix, key in _GROUP_OF_PREFIX:
-                if message.name.startswith(prefix):
-                    override = getattr(settings.outputs, key)
-                    ms = override if override > 0 else message.cycle_time
-                    if not ms:
-                        raise DatabaseError(f"DBC message {message.name} has no GenMsgCycleTime")
-                    periods[message.name] = ms / 1000.0
-        return periods
+        return output_periods(self.codec.db.messages, settings.outputs)
 
     def _roles(self, settings: Settings) -> tuple[frozenset[str], frozenset[str]]:
         """Inputs the primary needs and the optional ones; caches each estimator's inputs."""
