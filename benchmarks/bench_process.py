@@ -51,16 +51,14 @@ def _log(tmp: Path, seconds: float = SECONDS, blf: bool = True) -> tuple[Path, P
     from tiltcan.sim.logwriter import iter_frames
 
     frames = [f for f in iter_frames(simulate("bench", seconds=seconds, seed=1)) if f.arbitration_id != POT_ID]
-    paths: list[Path | None] = []
+    paths = []
     for suffix in (".log", ".blf") if blf else (".log",):
         p = tmp / f"bench{seconds:g}s{suffix}"
         with FrameWriter(p) as w:
             for f in frames:
                 w.write(f)
         paths.append(p)
-    if not blf:
-        paths.append(None)
-    return paths[0], paths[1], len(frames)  # type: ignore[return-value]
+    return paths[0], paths[1] if blf else None, len(frames)
 
 
 def _cmd(args: list[str], one_core: bool) -> list[str]:
@@ -179,8 +177,9 @@ def _once_floor() -> tuple[float, float]:
     return time.perf_counter() - t0, _children_cpu() - c0
 
 
-def _scaling(folder: Path, log: Path, runs: int, label: str) -> float:
-    """8 copies of ``log``, ``--jobs 1`` vs ``--jobs 2`` in interleaved pairs; prints the row, returns j2's wall."""
+def _scaling(folder: Path, log: Path, runs: int, label: str) -> tuple[float, list[str]]:
+    """8 copies of ``log``, ``--jobs 1`` vs ``--jobs 2`` in interleaved pairs; prints the row,
+    returns j2's wall and the copies."""
     folder.mkdir()
     logs = []
     for i in range(8):
@@ -199,12 +198,11 @@ def _scaling(folder: Path, log: Path, runs: int, label: str) -> float:
     c2 = statistics.median(p[1][1] for p in pairs)
     print(f"| {label}, `--jobs 1` vs `--jobs 2` ({runs} interleaved pairs) | {j1:.2f} s vs {j2:.2f} s wall: ratio "
           f"**{ratio:.2f}** (bound 0.60); CPU {c1:.2f} vs {c2:.2f} s | - |")
-    return j2
+    return j2, logs
 
 
 def _fleet(tmp: Path, log: Path, runs: int, no_dask: bool) -> None:
-    j2 = _scaling(tmp / "fleet", log, runs, "8 logs of 30 s")
-    logs = sorted(str(p) for p in (tmp / "fleet").glob("log*.log"))
+    j2, logs = _scaling(tmp / "fleet", log, runs, "8 logs of 30 s")
     if no_dask:
         return
     try:

@@ -114,7 +114,7 @@ class AdaptiveTilt:
     def configure(self, s: AdaptiveSettings, pendulum: PendulumSettings | None = None,
                   still: StillSettings | None = None, accel: AccelSettings | None = None) -> None:
         if still is not None or accel is not None:
-            self.still.configure(still or self.still.s, accel or AccelSettings())
+            self.still.configure(still or self.still.s, accel or self.still.a)
         self._still_on = self.still.s.enabled
         if pendulum is not None:
             self.pmodel.configure(pendulum)
@@ -227,9 +227,8 @@ class AdaptiveTilt:
     @property
     def angle(self) -> float:
         """TiltAngle: the still fusion's estimate while the body is still, else the filter's."""
-        if self._still_on and self.still.still and self.still.angle == self.still.angle:
-            return self.still.output
-        return self.kf_angle
+        out = self.still.output  # nan unless still with an estimate
+        return out if self._still_on and out == out else self.kf_angle
 
     @property
     def bias_or_zero(self) -> float:

@@ -38,7 +38,7 @@ from __future__ import annotations
 import math
 from collections import deque
 
-from tiltcan.estimation.algorithms import RAD
+from tiltcan.estimation.algorithms import RAD, accel_tilt
 from tiltcan.estimation.settings import AccelSettings, StillSettings
 
 DRIFT_DEG = 0.02  # the filter's block mean may leave its still mean by 4x its jitter + this
@@ -56,7 +56,7 @@ class StillFusion:
         self.reset()
 
     def configure(self, still: StillSettings, accel: AccelSettings) -> None:
-        self.s = still
+        self.s, self.a = still, accel
         self._ox, self._oy = accel.offset_x, accel.offset_y
         self._use_accel = accel.calibrated
         self._n2 = accel.noise_density ** 2
@@ -79,7 +79,7 @@ class StillFusion:
         self._clear_period()
 
     def _clear_period(self) -> None:
-        self._T = self._Tk = 0.0
+        self._T = 0.0
         self._bm = self._bmm = 0.0  # sums of the accepted blocks' accelerometer angles
         self._nb = 0
         self._hist: deque[tuple[float, float, float]] = deque(maxlen=HANN_BLOCKS)
@@ -93,7 +93,6 @@ class StillFusion:
         self.variance = math.inf
         self.bias = math.nan
         self._kmean = math.nan
-        self._ksig = 0.0
         self._drifting = 0  # blocks in a row the filter has been off its still mean
         self._K0 = 0.0  # the first block's filter mean (the regression's origin)
         self._L = [0.0] * 6  # n, sum x, x^2, k, x k, k^2 of the filter's block means (x: time)
@@ -205,13 +204,12 @@ class StillFusion:
             A[i] += blk[5 + i]
         self._an += blk[9]
         if blk[9]:
-            z = math.atan2(blk[5], blk[6]) * RAD  # the block's eq. 1
+            z = accel_tilt(blk[5], blk[6])  # the block's eq. 1
             self._bm += z
             self._bmm += z * z
             self._nb += 1
             self._hist.append((blk[5] / blk[9], blk[6] / blk[9], blk[0]))
         if blk[4]:
-            self._Tk += blk[0]
             km = blk[2] / blk[4] - self._K0 if self._L[0] else 0.0
             if not self._L[0]:
                 self._K0 = blk[2] / blk[4]
@@ -232,7 +230,7 @@ class StillFusion:
         if self._kn:
             k = self._K / self._kn
             var_k = max(self._KK / self._kn - k * k, 0.0)
-            self._kmean, self._ksig = k, math.sqrt(var_k)
+            self._kmean = k
             theta = k
             # in vibration the pendulum's mean is off by about its own jitter (the swing rectifies):
             # no 1/T for that part
@@ -248,7 +246,7 @@ class StillFusion:
             mx, my = A[0] / n, A[1] / n
             f2 = mx * mx + my * my
             if f2 > 0.0:
-                a_deg = math.atan2(mx, my) * RAD  # eq. 1 on the mean specific force
+                a_deg = accel_tilt(mx, my)  # eq. 1 on the mean specific force
                 white = self._n2 / f2 * RAD * RAD / 2.0  # deg^2 s: the white part's mean has this / T
                 v_a = white / T
                 nb = self._nb
@@ -269,7 +267,7 @@ class StillFusion:
                             w = math.sin(c * (i + 0.5)) ** 2
                             sx += w * hx
                             sy += w * hy
-                        a_deg, v_a = math.atan2(sx, sy) * RAD, v_h
+                        a_deg, v_a = accel_tilt(sx, sy), v_h
                 v_a += (self._sx2 * my * my + self._sy2 * mx * mx) / (f2 * f2) * RAD * RAD  # the offsets' error
                 if self._kn:
                     w = v_k / (v_k + v_a)
@@ -299,7 +297,7 @@ class StillFusion:
         return True
 
     def _exit_state(self) -> None:
-        """(angle now, bias, angle variance, bias variance) for re-seeding the filter."""
+        """(angle now, bias, angle variance, still time T in s) for re-seeding the filter."""
         if self.still and self._T >= MIN_TRUST_S and self.angle == self.angle:
             self.exit_state = (self.angle + self._turn, self.bias, self.variance, self._T)
         else:

@@ -21,9 +21,10 @@ from tiltcan.offline.estimates import FIELDS, sample_estimates
 from tiltcan.offline.frames import FrameArrays
 from tiltcan.offline.inputs import InputResult, run_inputs
 from tiltcan.offline.readers import read_arrays
-from tiltcan.offline.plan import ALGORITHM_SIGNALS, BatchPlan
+from tiltcan.offline.plan import BatchPlan
 from tiltcan.offline.wirevec import MessageLayout, clamp, crc8
 from tiltcan.pipeline.inputs import DEADLINE_PERIODS, INPUT_MESSAGE
+from tiltcan.pipeline.tables import ALGORITHM_SIGNALS
 from tiltcan.wire.contract import TILT_STATUS
 
 if TYPE_CHECKING:
@@ -168,7 +169,7 @@ def _signals(name: str, j: np.ndarray, diag_asin: np.ndarray | None, ctx: _Conte
     if name.startswith("TiltAlgorithms"):
         out = {}
         for signal in ctx.pipe.message(name).signals:
-            estimator = _ALGORITHM_SIGNALS.get(signal.name)
+            estimator = ALGORITHM_SIGNALS.get(signal.name)
             if estimator is None:
                 continue
             gone = np.zeros(j.size, dtype=bool)
@@ -206,8 +207,6 @@ def _signals(name: str, j: np.ndarray, diag_asin: np.ndarray | None, ctx: _Conte
                 "SupervisionUpdates": est[j, _F["supervision_updates"]]}
     raise LogFormatError(f"batch engine: no content defined for output {name}")
 
-
-_ALGORITHM_SIGNALS = ALGORITHM_SIGNALS
 
 
 def _diag_latch(rows: np.ndarray, names: list[str], asin: np.ndarray) -> np.ndarray:

@@ -5,7 +5,7 @@ estimator bank and live supervision: about 0.1 s of imports a ``process`` run ov
 does not use. :class:`BatchPlan` holds the same configuration the batch engine reads (the
 output schedule with its periods and priorities, the input store, each estimator's
 inputs, the counters), built from the DBC's table (:mod:`tiltcan.wire.table`) by the
-pipeline's rules: ``Pipeline._periods`` and ``Pipeline._roles``. tests/logs/test_plan.py
+pipeline's rules (:mod:`tiltcan.pipeline.tables`). tests/logs/test_plan.py
 holds the two side by side over several settings.
 """
 
@@ -38,13 +38,11 @@ class BatchPlan:
         self.settings = settings
         self.counters = Counters()
         self.inputs = InputStore(settings.inputs)
-        self.schedule = OutputSchedule(self._periods(settings), {m.name: m.frame_id for m in self.table.messages})
+        self.schedule = OutputSchedule(output_periods(self.table.messages, settings.outputs),
+                                       {m.name: m.frame_id for m in self.table.messages})
         self.requires = {name: requires(name, settings.estimation) for name in ALGORITHM_SIGNALS.values()}
         self.needed = requires(settings.estimation.primary, settings.estimation)
         self.optional = USED_INPUTS - self.needed
-
-    def _periods(self, settings: "Settings") -> dict[str, float]:
-        return output_periods(self.table.messages, settings.outputs)
 
     def message(self, name: str) -> MessageSpec:
         return self.table.message(name)

@@ -66,7 +66,6 @@ class MessageLayout:
     """One message's signals, ready for array decode/encode."""
 
     def __init__(self, message: MessageSpec) -> None:
-        self.message = message
         self.name = message.name
         self.frame_id = message.frame_id
         self.length = message.length

@@ -30,7 +30,7 @@ from tiltcan.supervision.state import SavedState
 from tiltcan.supervision.window import Recorder
 
 if TYPE_CHECKING:
-    from tiltcan.supervision.update import Outcome, Steps
+    from tiltcan.supervision.update import Outcome, UpdateSteps
     from tiltcan.estimation import EstimatorBank
     from tiltcan.estimation.settings import EstimationSettings
 
@@ -74,7 +74,7 @@ class Supervisor:
         self._drop()
 
     def _drop(self) -> None:
-        self._steps: Steps | None = None  # the update in progress
+        self._steps: UpdateSteps | None = None  # the update in progress
         self._request: tuple[Any, np.ndarray] | None = None  # its cost and the points it asked for
         self._costs = np.empty(0)
         self._row = 0

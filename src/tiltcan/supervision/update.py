@@ -32,10 +32,10 @@ from tiltcan.supervision.settings import ALG3_PARAMS, MODEL_PARAMS, SupervisionS
 from tiltcan.supervision.window import Window
 
 Params = dict[str, float]  # name -> value, names of ALG3_PARAMS and MODEL_PARAMS
-Cost = Callable[[NDArray[np.float64]], NDArray[np.float64]]
+BatchCost = Callable[[NDArray[np.float64]], NDArray[np.float64]]
 # An update as an ask/tell generator: yields (cost, points) -- the rows of ``points`` to be
 # evaluated by ``cost`` (a batch call) -- and is sent their costs; returns its result.
-Steps = Generator[tuple[Cost, NDArray[np.float64]], NDArray[np.float64], object]
+UpdateSteps = Generator[tuple[BatchCost, NDArray[np.float64]], NDArray[np.float64], object]
 
 
 @dataclass(frozen=True)
@@ -76,7 +76,7 @@ def _names(group: str, s: SupervisionSettings) -> tuple[str, ...]:
     return MODEL_PARAMS if s.fit_lever else MODEL_PARAMS[:2]
 
 
-def _cost_fn(group: str, job: Job, fixed: Params, names: tuple[str, ...], score_from: float) -> Cost:
+def _cost_fn(group: str, job: Job, fixed: Params, names: tuple[str, ...], score_from: float) -> BatchCost:
     """F(P) over the free parameters ``names`` for a batch of rows, the rest from ``fixed``."""
     s, w = job.settings, job.window
     order = ALG3_PARAMS if group == "alg3" else MODEL_PARAMS
@@ -97,7 +97,7 @@ def in_bounds(params: Params, s: SupervisionSettings) -> bool:
     return all(s.bounds.of(n)[0] <= v <= s.bounds.of(n)[1] for n, v in params.items())
 
 
-def _ask(steps: Generator, cost: Cost) -> Steps:
+def _ask(steps: Generator, cost: BatchCost) -> UpdateSteps:
     """The optimiser's requests tagged with their cost; costs sent back as it expects them
     (non-finite as +inf, as :func:`tiltcan.calibration.optimize.evaluate` gives)."""
     try:
@@ -109,7 +109,7 @@ def _ask(steps: Generator, cost: Cost) -> Steps:
         return stop.value
 
 
-def run_group_steps(group: str, job: Job) -> Steps:
+def run_group_steps(group: str, job: Job) -> UpdateSteps:
     """Guard then fit for one group; returns (its outcome, the set in use after the guard)."""
     s, w = job.settings, job.window
     names = _names(group, s)
@@ -151,8 +151,8 @@ def run_group_steps(group: str, job: Job) -> Steps:
     return GroupOutcome(verdict, in_use_cost, candidate, res.reason), current
 
 
-def steps(job: Job) -> Steps:
-    """The update for one window as an ask/tell generator (see ``Steps``); returns its :class:`Outcome`.
+def steps(job: Job) -> UpdateSteps:
+    """The update for one window as an ask/tell generator (see ``UpdateSteps``); returns its :class:`Outcome`.
 
     Live supervision evaluates each request a few rows per output tick
     (:class:`tiltcan.supervision.supervisor.Supervisor`); :func:`compute` all at once."""
