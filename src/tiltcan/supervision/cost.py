@@ -45,7 +45,11 @@ def _batch(P: Array | list[float], width: int) -> tuple[Array, bool]:
 
 def alg3_theta(w: Window, P: Array) -> Array:
     """Algorithm 3's tilt (deg) for each row [K, L, M, N] of P, at the window's pendulum samples."""
-    return alg3_theta_of(w.pendulum, np.atleast_2d(np.asarray(P, dtype=np.float64)))
+    p = w.pendulum
+    P = np.atleast_2d(np.asarray(P, dtype=np.float64))
+    k, l, m, n = (P[:, i : i + 1] for i in range(4))
+    arg = (k * p["phi_d"] + l * p["phi_dd"] + m * p["g_d"]) * DEG  # eq. 30, inside asin
+    return p["phi"] + np.arcsin(np.clip(arg, -1.0, 1.0)) * RAD + n * p["rate"]  # eq. 30
 
 
 def tustin(damping: float, inertia: float, lever: float, fs: float) -> tuple[Array, Array]:
@@ -116,6 +120,7 @@ class Eq29:
         if group not in ("alg3", "model"):
             raise ValueError(f"eq. 29: unknown group {group!r}")
         self.group, self.width = group, (4 if group == "alg3" else 3)
+        self.w = w
         p = self.p = w.pendulum
         t = p["t"]
         self.usable = False
@@ -147,7 +152,7 @@ class Eq29:
     def theta(self, P: Array) -> Array:
         """theta (deg) per row of P at the window's pendulum samples (eq. 30, or phi + psi)."""
         if self.group == "alg3":
-            return alg3_theta_of(self.p, P)
+            return alg3_theta(self.w, P)
         return self.p["phi"] + self.replay.psi(P)
 
     def __call__(self, P: Array | list[float]) -> Array | float:
@@ -161,12 +166,6 @@ class Eq29:
             r = signal.sosfiltfilt(self.sos, r, axis=-1)
             c = np.sqrt(np.mean(r[:, self.sel] ** 2, axis=-1))
         return float(c[0]) if single else c
-
-
-def alg3_theta_of(p: dict[str, Array], P: Array) -> Array:
-    k, l, m, n = (P[:, i : i + 1] for i in range(4))
-    arg = (k * p["phi_d"] + l * p["phi_dd"] + m * p["g_d"]) * DEG  # eq. 30, inside asin
-    return p["phi"] + np.arcsin(np.clip(arg, -1.0, 1.0)) * RAD + n * p["rate"]  # eq. 30
 
 
 def alg3_cost(w: Window, P: Array | list[float], residual_hz: float, score_from: float = -np.inf) -> Array | float:
