@@ -10,7 +10,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from tiltcan.offline.candump import HEX, TS_OK, gather
+from tiltcan.offline.candump import HEX, TS_OK, _channel, gather
 from tiltcan.offline.frames import FrameArrays
 
 if TYPE_CHECKING:
@@ -66,9 +66,8 @@ def general_lines(raw: bytes, buf: np.ndarray, starts: np.ndarray, ends: np.ndar
     id_nib = id_nib[good].astype(np.int64)
     fid = (id_nib[:, 0] << 8) | (id_nib[:, 1] << 4) | id_nib[:, 2]
     zeros = np.zeros(good.size, dtype=bool)
-    channel = raw[s1[good[0]] + 1 : s2[good[0]]].decode("ascii", "replace")
     fast = FrameArrays(timestamps(ts_bytes[good], ts_width[good]), fid, zeros, zeros.copy(), zeros.copy(),
-                       (hex_width[good] // 2).astype(np.int64), data, int(channel) if channel.isdigit() else channel)
+                       (hex_width[good] // 2).astype(np.int64), data, _channel(raw, s1[good[0]] + 1, s2[good[0]]))
     parts.add(line_no[good], fast)
     return line_no[bad]
 
