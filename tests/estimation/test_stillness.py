@@ -7,6 +7,7 @@ its own seed), fitted by :func:`tiltcan.calibration.accel.fit_accel`, never from
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 
 import numpy as np
@@ -28,6 +29,7 @@ def _segment(r) -> Segment:
                    r.accel_y, r.pot_t, r.pot_deg)
 
 
+@functools.lru_cache(maxsize=None)  # a 160 s simulation per rig; AccelSettings is frozen
 def _calibrated(rig, bits: int, seed: int = 900) -> AccelSettings:
     spec = get_scenario("calibration-holds")
     sensors = dataclasses.replace(spec.sensors, pendulum=dataclasses.replace(spec.sensors.pendulum, bits=bits))
