@@ -44,6 +44,7 @@ def service(systemd_guest):
         udevadm settle --timeout=30
         systemctl show -p ActiveState sys-subsystem-net-devices-$CAN.device > "$JOB/device.txt"
 
+        rec  # from before the start: the first output's kernel time against start's return
         mark start
         if ! systemctl start {UNIT}; then  # keep the evidence, then fail the job
           systemctl status {UNIT} --no-pager >&2 || true  # into the test's report: the job folder goes
@@ -52,13 +53,11 @@ def service(systemd_guest):
         fi
         mark started
         show after_start
-        # outputs already flowing when start returns (READY=1 comes after the first tick)
-        frames_of 200 1 2 && mark flowing_at_start
         PID=$(prop MainPID)
         cp /proc/$PID/status "$JOB/proc_status.txt"
         cp /proc/$PID/stat "$JOB/proc_stat.txt"
         ps -o user= -p $PID > "$JOB/user.txt"
-        rec
+        mark flowing_from
         frames_of 200 500 20  # 5 s of TiltEstimate: a median the guest's jitter cannot move by 1 %
         rec_stop
         systemctl status {UNIT} --no-pager --lines=0 > "$JOB/systemctl_status.txt" 2>&1 || true
@@ -105,8 +104,11 @@ def test_start_returns_after_ready_with_outputs_flowing(service):
     p = _props(service, "after_start")
     assert p["ActiveState"] == "active" and p["SubState"] == "running", (p, service.describe())
     ev = _events(service)
-    assert "flowing_at_start" in ev, service.describe()
-    assert ev["flowing_at_start"] - ev["started"] < 2.0
+    # READY=1 comes after the first tick: candump, listening since before `systemctl start`,
+    # has a TiltEstimate stamped before start returned (kernel time, the clock `mark` reads;
+    # no bound on how long the guest took, only on the order)
+    est = [f.t for f in fr.read_log(service.dir / "rec.log") if f.can_id == 0x200]
+    assert est and ev["start"] < est[0] < ev["started"], (ev["start"], est[:1], ev["started"])
 
 
 def test_runs_as_a_dynamic_user_without_capabilities(service):
@@ -133,7 +135,8 @@ def test_runs_real_time_fifo_as_the_unit_says_under_the_hardening(service):
 
 
 def test_outputs_flow_with_e2e_at_cycle_time(service):
-    rec = fr.read_log(service.dir / "rec.log")
+    ev = _events(service)
+    rec = [f for f in fr.read_log(service.dir / "rec.log") if f.t >= ev["flowing_from"]]
     est = [f for f in rec if f.can_id == 0x200]
     assert len(est) >= 500
     assert all(fr.e2e_ok(f.can_id, f.data) for f in rec)

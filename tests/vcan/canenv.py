@@ -407,6 +407,21 @@ def _shim() -> Path:
     return so
 
 
+GUEST_NICE = -10
+
+
+def _guest_priority() -> None:  # pragma: no cover - runs in the child before exec
+    """The guest's one CPU ahead of the host's ordinary work: a gateway's CPU is its own,
+    and the daemon in it runs SCHED_FIFO as the unit says. Without this a busy process on
+    the host takes half the guest's CPU time in slices shorter than the floor can see
+    (tests/vcan/floor.py); with it the host's other work still runs, only later.
+    Where the tests may not raise priority (not root) the guest runs at nice 0."""
+    try:
+        os.setpriority(os.PRIO_PROCESS, 0, GUEST_NICE)
+    except OSError:
+        pass
+
+
 class UmlGuest(CanEnv):
     """A User-Mode Linux guest with vcan; kind "systemd" boots real systemd in it."""
 
@@ -446,7 +461,8 @@ class UmlGuest(CanEnv):
         env.pop("TMPDIR", None)
         self._console_fh = open(self.console, "wb")
         self.proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=self._console_fh,
-                                     stderr=subprocess.STDOUT, env=env, start_new_session=True)
+                                     stderr=subprocess.STDOUT, env=env, start_new_session=True,
+                                     preexec_fn=_guest_priority)
         self._wait_for(self.dir / "ready.json", boot_timeout, "boot")
 
     def console_tail(self, n: int = 4000) -> str:

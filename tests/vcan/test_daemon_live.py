@@ -18,6 +18,7 @@ import numpy as np
 import pytest
 
 from . import frames as fr
+from .floor import FLOOR_SH, Floor
 from .scripts import COMMON
 
 # the module's guest boots in the first test: allow for it
@@ -57,13 +58,18 @@ def replay(can_env, shared):
     log = shared / "replay.log"
     fps = fr.thin_log(sim, log, {0x100: 4, 0x101: 8, 0x102: 16})
     assert fps <= 450, fps
-    job = can_env.run(COMMON + f"""
+    # the daemon as the unit starts it (CPUSchedulingPolicy=fifo, priority 10); the floor
+    # beside the replay shows where the host stalled the whole guest (tests/vcan/floor.py)
+    job = can_env.run(COMMON + FLOOR_SH + f"""
+        DAEMON_PRIO="chrt -f 10"
         start_daemon
         rec
+        floor_on
         mark play
         canplayer -I {log} "$CAN=vcan0"
         mark played
         frames_of 200 30 20
+        floor_off
         rec_stop
         sigterm_daemon
         decode
@@ -77,11 +83,10 @@ def test_replay_decodes_as_users_see_it(replay):
     text = job.text("decoded.txt")
     blocks = fr.decode_blocks(text)
     est = [s for n, s in blocks if n == "TiltEstimate"]
-    assert len(est) > 550, job.describe()  # 6 s of log at 10 ms, and a bit either side
     assert "TiltStatus: OK" in text
     # the sigmoid ends at 20 deg: the last valid estimates say so, in cantools' own words
     ok = [s for s in est if s["TiltStatus"] == "OK"]
-    assert len(ok) > 500
+    assert ok, job.describe()
     last = [float(s["TiltAngle"].split()[0]) for s in ok[-10:]]
     assert all(abs(a - 20.0) < 0.5 for a in last), last
     # once the log has ended every input times out: INIT/INVALID with no value, never a stale one
@@ -90,6 +95,33 @@ def test_replay_decodes_as_users_see_it(replay):
     for name in ("TiltAlgorithmsA", "TiltAlgorithmsB", "TiltAlgorithmsC", "TiltDiagA", "TiltDiagB",
                  "TiltParamsA", "TiltParamsB", "TiltParamsC"):
         assert f"{name}(" in text, name
+
+
+def _replay_window(job):
+    """The recording, and the span from the first to the last replayed input frame."""
+    ev = _events(job)
+    rec = fr.read_log(job.dir / "rec.log")
+    inputs = [f.t for f in rec if f.can_id in fr.INPUT_IDS.values() and ev["play"] <= f.t <= ev["played"]]
+    return rec, inputs[0], inputs[-1]
+
+
+def test_an_estimate_every_cycle_and_ok_while_the_sensors_stream(replay):
+    """Every 10 ms a TiltEstimate, OK while the replay streams: judged wherever the guest
+    kept time (tests/vcan/floor.py). A stall freezes canplayer too; its frames then miss
+    their deadlines and INVALID is the honest answer, so the 0.1 s after each stall is not
+    judged either; most of the replay must be."""
+    job, _ = replay
+    db = fr.database()
+    rec, t0, t1 = _replay_window(job)
+    floor = Floor.from_frames(rec)
+    est = [(t, v) for t, v in _decoded(db, rec, EST) if t0 <= t <= t1]
+    steady = (t1 - t0) - floor.stalled_s(t0, t1)
+    assert len(est) >= 0.95 * steady / 0.010, (len(est), steady, floor.describe(t0, t1))
+    later = [(t, v) for t, v in est if t >= t0 + 0.5]  # the estimators have their first samples
+    judged = [v for (t, v), keep in zip(later, floor.mask([t for t, _ in later], after=0.1)) if keep]
+    assert len(judged) >= 0.5 * (t1 - t0 - 0.5) / 0.010, (len(judged), floor.describe(t0, t1))
+    ok = sum(1 for v in judged if v["TiltStatus"] == 0)
+    assert ok >= 0.97 * len(judged), (ok, len(judged), floor.describe(t0, t1))
 
 
 def test_every_output_at_its_cycle_time(replay):
@@ -118,10 +150,14 @@ def test_estimate_period_p99_within_ten_percent(replay, can_env):
     job, _ = replay
     limit = 0.10 if can_env.name == "native" else 0.50
     ev = _events(job)
-    ts = np.array([f.t for f in fr.read_log(job.dir / "rec.log")
-                   if f.can_id == EST and ev["play"] <= f.t <= ev["played"]])
-    p99 = float(np.percentile(np.diff(ts), 99))
-    assert abs(p99 - 0.010) <= limit * 0.010, f"p99 {p99 * 1000:.2f} ms over {len(ts)} periods"
+    rec = fr.read_log(job.dir / "rec.log")
+    floor = Floor.from_frames(rec)
+    ts = np.array([f.t for f in rec if f.can_id == EST and ev["play"] <= f.t <= ev["played"]])
+    judged = floor.periods_mask(ts, after=0.03)
+    assert judged.mean() >= 0.5, f"the host stalled the guest most of the replay: {floor.describe()}"
+    p99 = float(np.percentile(np.diff(ts)[judged], 99))
+    assert abs(p99 - 0.010) <= limit * 0.010, \
+        f"p99 {p99 * 1000:.2f} ms over {judged.sum()} of {len(ts) - 1} periods; {floor.describe()}"
 
 
 def test_e2e_valid_on_every_output_frame(replay):
@@ -161,7 +197,10 @@ def test_live_tilt_matches_tiltcan_process(replay, tmp_path):
         assert [f.data for f in a] == [f.data for f in b], f"input 0x{can_id:X} lost or altered"
         offsets += [fb.t - fa.t for fa, fb in zip(a, b)]
     offset = statistics.median(offsets)
-    live = [(t - offset, v["TiltAngle"]) for t, v in _decoded(db, rec, EST) if v["TiltStatus"] == 0]
+    # judged where the guest kept time (a stall delays the inputs the live loop sees)
+    floor = Floor.from_frames(rec)
+    live = [(t - offset, v["TiltAngle"]) for t, v in _decoded(db, rec, EST)
+            if v["TiltStatus"] == 0 and not floor.excused(t - 0.1, t)]
     ref = [(t, v) for t, v in _decoded(db, fr.read_log(proc_log), EST) if v["TiltStatus"] == 0]
     ref_t = np.array([t for t, _ in ref])
     ref_v = np.array([v["TiltAngle"] for _, v in ref])
@@ -169,7 +208,7 @@ def test_live_tilt_matches_tiltcan_process(replay, tmp_path):
     # A live output sent at t holds the inputs received before t; the processed outputs sit on
     # their own 10 ms grid, so compare with the processed estimate interpolated at t.
     err = [v - float(np.interp(t, ref_t, ref_v)) for t, v in live if t0 <= t <= t1]
-    assert len(err) > 450, len(err)  # of ~550 cycles in the window
+    assert len(err) >= 0.5 * (t1 - t0) / 0.010, (len(err), floor.describe())
     rms = math.sqrt(sum(e * e for e in err) / len(err))
     assert rms <= 0.05, f"live vs process TiltAngle RMS {rms:.4f} deg over {len(err)} outputs"
 
@@ -190,9 +229,10 @@ def faults(can_env, shared):
     (shared / "slow.toml").write_text(base.replace("estimate_cycle_ms = 0", "estimate_cycle_ms = 20"))
     assert (shared / "slow.toml").read_text() != base
     (shared / "broken.toml").write_text(base.replace("estimate_cycle_ms = 0", "estimate_cycle_ms = -5"))
-    job = can_env.run(COMMON + f"""
+    job = can_env.run(COMMON + FLOOR_SH + f"""
         D={shared}
         cp "$D/base.toml" "$JOB/tiltcan.toml"
+        DAEMON_PRIO="chrt -f 10"  # as the unit starts it
         start_daemon --config "$JOB/tiltcan.toml"
         set +e  # from here on every phase runs; the tests judge what was recorded
         rec
@@ -203,6 +243,7 @@ def faults(can_env, shared):
         mark sensors_end
         frames_of 220 3 5
 
+        floor_on  # through the flood and the garbage: where the host stalled the guest
         mark flood
         # two foreign IDs (0x7A0, 0x7A1: rec leaves them out)
         cangen "$CAN" -I 7A0 -L 8 -g 5 -n {FLOOD} -p 5 &
@@ -219,6 +260,7 @@ def faults(can_env, shared):
         for id in 100 101 102 103; do cangen "$CAN" -I $id -L 8 -D r -g 2 -n 50; done
         frames_of 220 3 5
         mark garbage_end
+        floor_off
         alive || mark dead_after_garbage
 
         mark down
@@ -319,7 +361,13 @@ def test_foreign_flood_loses_no_input_frames(faults):
     # guest occasionally delays canplayer or candump -- are not the daemon's to lose.
     on_bus_gaps = _counter_gaps([f for f in rec if t0 <= f.t <= t1])
     lost = last["DiagFramesLost"] - first["DiagFramesLost"]
-    assert lost <= on_bus_gaps, (lost, on_bus_gaps)
+    # ... and none at all outside the host's stalls of the whole guest (the floor's gaps):
+    # after one, canplayer's catch-up burst meets a loop whose work per tick is bounded
+    floor = Floor.from_frames(rec, ev["flood"], ev["garbage_end"])
+    lost_outside = [(ta, b["DiagFramesLost"] - a["DiagFramesLost"])
+                    for (ta, a), (tb, b) in zip(diag_a, diag_a[1:])
+                    if b["DiagFramesLost"] > a["DiagFramesLost"] and not floor.excused(ta - 0.1, tb, after=0.1)]
+    assert lost <= on_bus_gaps or not lost_outside, (lost, on_bus_gaps, lost_outside, floor.describe())
     # foreign IDs never reach the estimator (kernel filters; ignored if they did), and no good
     # input frame may be rejected as invalid because of them
     assert diag_b[-1]["DiagInvalidFrames"] == diag_b[0]["DiagInvalidFrames"], (
@@ -344,7 +392,9 @@ def test_garbage_on_every_input_id_is_survived_and_counted(faults):
     assert rejected >= 190, (e2e, invalid)  # 200 random frames, each rejected one way or another
     rec = fr.read_log(faults.dir / "rec.log")
     est = [f.t for f in _between(rec, ev, "garbage", "garbage_end") if f.can_id == EST]
-    assert max(b - a for a, b in zip(est, est[1:])) < 0.05, "outputs stalled under garbage"
+    floor = Floor.from_frames(rec, ev["flood"], ev["garbage_end"])
+    stalled = [(a, b) for a, b in zip(est, est[1:]) if b - a >= 0.05 and not floor.excused(a, b)]
+    assert len(est) > 50 and not stalled, ("outputs stalled under garbage", stalled, floor.describe())
 
 
 def test_garbage_with_bad_crc_is_counted_as_e2e_error(faults):

@@ -19,6 +19,7 @@ from pathlib import Path
 import pytest
 
 from . import frames as fr
+from .floor import FLOOR_ID, FLOOR_SH, Floor
 from .scripts import COMMON
 
 pytestmark = [pytest.mark.vcan, pytest.mark.timeout(900)]
@@ -38,6 +39,7 @@ until_text() {  # until_text FILE PATTERN SECONDS: wait for PATTERN in FILE (ref
   echo "no '$2' in $1 within $3 s" >&2; tail -5 "$1" >&2; return 1
 }
 screen() { tmux -S "$T" capture-pane -p -t mon > "$1"; }
+DAEMON_PRIO="chrt -f 10"  # as the unit starts it
 start_daemon
 # -- phase 1: the terminal view (one monitor at a time: the guest has one slow CPU)
 tmux -S "$T" new-session -d -s mon -x 200 -y 70 \
@@ -48,12 +50,11 @@ rec
 mark play
 canplayer -I "$LOG" "$CAN=vcan0" &
 PLAY=$!
-cangen "$CAN" -I 6F0 -L 8 -D i -g 10 &  # the guest's own floor: a C program sending every 10 ms
-CANGEN=$!
+floor_on  # the guest's own floor (tests/vcan/floor.py): a C program sending every 10 ms
 until_text "$RECDIR/screen.txt" "TiltStatus OK" 60
 sleep 3  # the monitor's 2 s window now holds only frames from the replay
 mark captured; screen "$JOB/screen-during.txt"
-kill $CANGEN; wait $CANGEN 2>/dev/null || true
+floor_off
 wait $PLAY
 rec_stop
 ip link set "$CAN" down; mark down1
@@ -101,7 +102,7 @@ def monitored(can_env, shared, tmp_path_factory):
     # receiving every input and output frame), candump and canplayer
     fps = fr.thin_log(sim, log, {0x100: 8, 0x101: 16, 0x102: 32, 0x103: 2})
     assert fps <= 220, fps
-    job = can_env.run(COMMON + f'LOG="{log}"\n' + SCRIPT, timeout=800, name="monitor")
+    job = can_env.run(COMMON + FLOOR_SH + f'LOG="{log}"\n' + SCRIPT, timeout=800, name="monitor")
     kept = tmp_path_factory.mktemp("monitor-job")  # the guest's folder goes with the guest: keep it
     shutil.copytree(job.dir, kept, dirs_exist_ok=True)
     job.dir = kept
@@ -135,7 +136,7 @@ def test_screen_shows_cycle_within_5_percent_and_status_ok(monitored):
     screen = monitored.text("screen-during.txt")
     assert "tiltcan is running" in screen and "TiltStatus OK" in screen, screen
     _, cycle_ms, dev = _estimate_row(screen)
-    floor_ms = _median_ms(_window(monitored, 0x6F0))
+    floor_ms = _median_ms(_window(monitored, FLOOR_ID))
     excess = max(0.0, floor_ms - 10.0)
     assert abs(cycle_ms - 10.0) <= 0.5 + excess, \
         f"monitor shows TiltEstimate every {cycle_ms} ms ({dev:+.1f} %); the guest's floor (cangen -g 10) {floor_ms:.2f} ms"
@@ -148,7 +149,12 @@ def test_the_monitors_cycle_agrees_with_candump_in_the_same_run(monitored):
     """The figure on screen is the median interval over the last 2 s: recompute it from candump's
     record of the same frames (the screen was drawn up to 0.25 s before the capture)."""
     ts = _window(monitored, EST)
-    assert len(ts) > 100, len(ts)  # 225 at 100 Hz; a starved guest stalls the daemon now and then
+    # 225 at 100 Hz, fewer where the host stalled the whole guest (tests/vcan/floor.py)
+    ev = _events(monitored)
+    floor = Floor.from_frames(fr.read_log(monitored.dir / "rec.log"))
+    t0, t1 = ev["captured"] - 2.25, ev["captured"]
+    steady = (t1 - t0) - floor.stalled_s(t0, t1)
+    assert steady >= 1.0 and len(ts) >= 0.9 * steady / 0.010, (len(ts), steady, floor.describe(t0, t1))
     candump_ms = _median_ms(ts)
     _, cycle_ms, _ = _estimate_row(monitored.text("screen-during.txt"))
     assert abs(cycle_ms - candump_ms) <= 0.02 * candump_ms, (cycle_ms, candump_ms)

@@ -1,0 +1,99 @@
+"""The guest's own timing floor, and the stalls it shows.
+
+The UML guest shares a host that itself shares a hypervisor: now and then the whole
+guest stops for 10-200 ms (seen on an otherwise idle host: a bare `cangen -g 10` had
+p99 periods of 26-176 ms). Nothing the daemon does can keep time through that, and a
+timing bound that ignores it fails on the neighbours' load, not on the daemon.
+
+So each timed phase runs a floor beside the daemon: `cangen -g 10` (C, one send per
+10 ms sleep) at SCHED_FIFO 20, above the daemon's FIFO 10 and everything else in the
+guest, so that nothing *in the guest* delays it; its recorded frames show what the host
+did to the whole guest. A gap between two floor frames longer than the floor's median
+period by more than ``STALL_SLACK_S`` is a stall. The tests judge the daemon everywhere
+else and require that most of the phase was judged: a daemon that falls behind on its
+own is late outside the stalls, where the floor kept time.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+FLOOR_ID = 0x7B0
+STALL_SLACK_S = 0.003
+
+# bash: floor_on / floor_off around a timed phase (COMMON's `rec` records 0x7B0)
+FLOOR_SH = r"""
+floor_on() { chrt -f 20 cangen "$CAN" -I 7B0 -L 8 -D i -g 10 & FLOOR_PID=$!; }
+floor_off() { kill "$FLOOR_PID" 2>/dev/null || true; wait "$FLOOR_PID" 2>/dev/null || true; }
+"""
+
+
+@dataclass(frozen=True)
+class Floor:
+    """The floor's frame times (candump's kernel stamps) and the stalls between them."""
+
+    t: np.ndarray
+
+    @classmethod
+    def from_frames(cls, frames, t0: float = -np.inf, t1: float = np.inf) -> "Floor":
+        return cls(np.array(sorted(f.t for f in frames if f.can_id == FLOOR_ID and t0 <= f.t <= t1)))
+
+    @property
+    def median(self) -> float:
+        return float(np.median(np.diff(self.t))) if self.t.size > 2 else np.nan
+
+    def stalls(self) -> list[tuple[float, float]]:
+        """(last frame before, first frame after) of every gap the guest did not keep."""
+        if self.t.size < 3:
+            return []
+        d = np.diff(self.t)
+        i = np.flatnonzero(d > self.median + STALL_SLACK_S)
+        return [(float(self.t[k]), float(self.t[k + 1])) for k in i]
+
+    def excused(self, t0: float, t1: float, after: float = 0.0) -> bool:
+        """[t0, t1] overlaps a stall (or its ``after`` seconds of recovery), or lies outside
+        the floor's record: there the guest's own timing is unknown."""
+        if self.t.size < 3 or t0 < self.t[0] or t1 > self.t[-1]:
+            return True
+        return any(s0 < t1 and t0 < s1 + after for s0, s1 in self.stalls())
+
+    def mask(self, times, after: float = 0.0, before: float = 0.0) -> np.ndarray:
+        """Per time: True where it is judged (not within ``before`` of a stall's start to
+        ``after`` past its end, and inside the floor's record)."""
+        ts = np.asarray(times, dtype=float)
+        ok = (ts >= (self.t[0] if self.t.size else np.inf)) & (ts <= (self.t[-1] if self.t.size else -np.inf))
+        for s0, s1 in self.stalls():
+            ok &= ~((ts > s0 - before) & (ts < s1 + after))
+        return ok
+
+    def periods_mask(self, times, after: float = 0.0) -> np.ndarray:
+        """Per period between consecutive ``times``: True where it is judged."""
+        ts = np.asarray(times, dtype=float)
+        a, b = ts[:-1], ts[1:]
+        ok = (a >= (self.t[0] if self.t.size else np.inf)) & (b <= (self.t[-1] if self.t.size else -np.inf))
+        for s0, s1 in self.stalls():
+            ok &= ~((a < s1 + after) & (b > s0))
+        return ok
+
+    def stalled_s(self, t0: float, t1: float, after: float = 0.0) -> float:
+        """Seconds of [t0, t1] within a stall (plus ``after``) or outside the record."""
+        lo, hi = max(t0, self.t[0]) if self.t.size else t1, min(t1, self.t[-1]) if self.t.size else t1
+        spans = [(max(lo, s0), min(hi, s1 + after)) for s0, s1 in self.stalls()]
+        merged: list[list[float]] = []
+        for a, b in sorted(s for s in spans if s[1] > s[0]):
+            if merged and a <= merged[-1][1]:
+                merged[-1][1] = max(merged[-1][1], b)
+            else:
+                merged.append([a, b])
+        return (t1 - t0) - max(0.0, hi - lo) + sum(b - a for a, b in merged)
+
+    def describe(self, t0: float = -np.inf, t1: float = np.inf) -> str:
+        st = [(a, b) for a, b in self.stalls() if t0 <= a <= t1]
+        if self.t.size < 3:
+            return "floor: no record"
+        d = np.diff(self.t)
+        longest = max((b - a for a, b in st), default=0.0)
+        return (f"floor: median {self.median * 1e3:.2f} ms, p99 {np.percentile(d, 99) * 1e3:.1f} ms, "
+                f"{len(st)} stalls (longest {longest * 1e3:.0f} ms)")
