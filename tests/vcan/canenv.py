@@ -41,6 +41,8 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+from .guest_boot import AGENT, INIT  # what the guest runs: its agent and its PID 1
+
 HERE = Path(__file__).resolve().parent
 REPO = HERE.parents[1]
 STATE = REPO / ".uml"  # git-ignored
@@ -266,132 +268,6 @@ class NativeEnv(CanEnv):
 
 # --------------------------------------------------------------------------- UML guest
 
-AGENT = r'''
-import json, os, signal, subprocess, sys, time
-
-xch = sys.argv[1]
-jobs = os.path.join(xch, "jobs")
-seen = set()
-# if the host side dies without a shutdown job, the guest powers itself off after this
-IDLE_LIMIT_S = float(os.environ.get("TILTCAN_GUEST_IDLE_S", "900"))
-last = time.monotonic()
-
-
-def put(path, data):
-    tmp = path + ".tmp"
-    with open(tmp, "w") as fh:
-        json.dump(data, fh)
-    os.sync()
-    os.rename(tmp, path)
-    os.sync()
-
-
-put(os.path.join(xch, "ready.json"), {"pid": os.getpid(), "uid": os.getuid()})
-while True:
-    # listdir only: hostfs would cache a negative lookup of a file not yet written
-    names = sorted(n for n in os.listdir(jobs) if n.endswith(".job.json") and n not in seen)
-    for n in names:
-        seen.add(n)
-        with open(os.path.join(jobs, n)) as fh:
-            spec = json.load(fh)
-        if spec.get("shutdown"):
-            os.sync()
-            if spec.get("poweroff"):
-                os.execv(spec["poweroff"][0], spec["poweroff"])
-            sys.exit(0)
-        env = dict(os.environ, **spec["env"])
-        t0 = time.monotonic()
-        with open(os.path.join(spec["dir"], "stdout"), "w") as out, \
-             open(os.path.join(spec["dir"], "stderr"), "w") as err:
-            proc = subprocess.Popen(["bash", os.path.join(spec["dir"], "script.sh")],
-                                    cwd=spec["dir"], env=env, stdout=out, stderr=err,
-                                    stdin=subprocess.DEVNULL, start_new_session=True)
-            timed_out = False
-            try:
-                rc = proc.wait(spec["timeout"])
-            except subprocess.TimeoutExpired:
-                timed_out = True
-                os.killpg(proc.pid, signal.SIGKILL)
-                rc = proc.wait()
-        try:  # stragglers the script left behind (background candump, ...)
-            os.killpg(proc.pid, signal.SIGKILL)
-        except ProcessLookupError:
-            pass
-        put(os.path.join(jobs, n[: -len(".job.json")] + ".done.json"),
-            {"rc": rc, "timed_out": timed_out, "elapsed": time.monotonic() - t0})
-        last = time.monotonic()
-    if time.monotonic() - last > IDLE_LIMIT_S:
-        sys.stderr.write("agent: no job for %.0f s, shutting down\n" % IDLE_LIMIT_S)
-        if os.path.exists("/run/systemd/system"):
-            os.execv("/bin/systemctl", ["/bin/systemctl", "poweroff", "-ff"])
-        sys.exit(3)
-    time.sleep(0.05)
-'''
-
-# PID 1 of the guest: a throwaway overlay root, CAN modules, then the agent or systemd.
-INIT = r'''#!/bin/sh
-export PATH=/usr/sbin:/usr/bin:/sbin:/bin
-XCH=@XCH@
-KIND=@KIND@
-mount -t proc proc /proc
-mount -t sysfs sysfs /sys
-mount -t tmpfs -o mode=755 tmpfs /run
-mkdir -p /run/m/lib /run/ov/upper /run/ov/work /run/ov/root
-ln -s @MODULES@ /run/m/lib/modules
-for m in overlay vcan can-raw can-bcm; do modprobe --dirname=/run/m "$m" || echo "init: modprobe $m failed" >&2; done
-R=/run/ov/root
-mount -t overlay overlay -o lowerdir=/,upperdir=/run/ov/upper,workdir=/run/ov/work "$R"
-mount -t proc proc "$R/proc"
-mount -t sysfs sysfs "$R/sys"
-mount -t devtmpfs devtmpfs "$R/dev"
-mkdir -p "$R/dev/pts" "$R/dev/shm"
-mount -t devpts devpts "$R/dev/pts"
-mount -t tmpfs tmpfs "$R/dev/shm"
-mount -t tmpfs tmpfs "$R/tmp"
-mount -t tmpfs -o mode=755 tmpfs "$R/run"
-# the one read-write window onto this machine: the exchange folder
-mount -t hostfs -o "$XCH" none "$R$XCH"
-mkdir -p "$R/lib/modules"
-mount --bind @MODULES@ "$R/lib/modules"
-for b in @BINDS@; do src=${b%%=*}; dst=${b#*=}; mkdir -p "$R$dst"; mount --bind "$src" "$R$dst"; done
-echo "init: overlay root ready ($KIND)" >&2
-if [ "$KIND" = systemd ]; then
-  U="$R/etc/systemd/system"
-  mkdir -p "$U"
-  # tmpfiles would empty /tmp: the overlay protects this machine, masking is the second guard
-  for u in systemd-tmpfiles-setup.service systemd-tmpfiles-clean.timer systemd-tmpfiles-clean.service \
-           getty.target console-getty.service systemd-logind.service systemd-networkd.service \
-           systemd-resolved.service systemd-timesyncd.service cron.service apt-daily.timer \
-           apt-daily-upgrade.timer e2scrub_all.timer fstrim.timer; do
-    ln -sf /dev/null "$U/$u"
-  done
-  cat > "$U/tiltcan-test-agent.service" <<EOF
-[Unit]
-Description=tiltcan test agent (runs the host's scenario scripts)
-After=basic.target systemd-journald.service
-[Service]
-Type=simple
-Environment=PATH=/usr/sbin:/usr/bin:/sbin:/bin HOME=/root
-ExecStart=@PY@ $XCH/agent.py $XCH
-StandardOutput=journal+console
-StandardError=journal+console
-EOF
-  cat > "$U/tiltcan-test.target" <<EOF
-[Unit]
-Description=tiltcan test guest
-Requires=basic.target
-Wants=tiltcan-test-agent.service
-After=basic.target
-AllowIsolate=yes
-EOF
-  exec chroot "$R" /lib/systemd/systemd systemd.unit=tiltcan-test.target
-fi
-chroot "$R" /bin/sh -c "ip link add dev vcan0 type vcan; ip link set up vcan0; exec @PY@ $XCH/agent.py $XCH"
-echo "init: agent exited ($?)" >&2
-sync
-echo o > /proc/sysrq-trigger
-sleep 10
-'''
 
 
 def _shim() -> Path:
@@ -407,17 +283,26 @@ def _shim() -> Path:
     return so
 
 
-GUEST_NICE = -10
+GUEST_RT_PRIORITY = 1
 
 
 def _guest_priority() -> None:  # pragma: no cover - runs in the child before exec
     """The guest's one CPU ahead of the host's ordinary work: a gateway's CPU is its own,
-    and the daemon in it runs SCHED_FIFO as the unit says. Without this a busy process on
-    the host takes half the guest's CPU time in slices shorter than the floor can see
-    (tests/vcan/floor.py); with it the host's other work still runs, only later.
-    Where the tests may not raise priority (not root) the guest runs at nice 0."""
+    and the daemon in it runs SCHED_FIFO as the unit says. Every system call of a guest
+    process is a ptrace hand-off between two host processes (the guest's and UML's kernel),
+    and at normal priority each hand-off waits behind whatever else the host runs: with
+    other work on the host the guest then loses time in slices shorter than its floor can
+    see (tests/vcan/floor.py). At SCHED_FIFO 1 each hand-off runs at once; the kernel's
+    real-time throttling (sched_rt_runtime_us) still leaves the host 5 % of every CPU, and
+    the guest sleeps on the host whenever it is idle. Where the tests may not (not root):
+    nice -10, else as it is."""
     try:
-        os.setpriority(os.PRIO_PROCESS, 0, GUEST_NICE)
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(GUEST_RT_PRIORITY))
+        return
+    except (OSError, AttributeError):
+        pass
+    try:
+        os.setpriority(os.PRIO_PROCESS, 0, -10)
     except OSError:
         pass
 

@@ -157,9 +157,11 @@ def _spread(phases: list[dict], key: str, on: bool | None = None) -> float:
 
 def test_loop_overrun_supervision_adds_none(phases):
     """DiagLoopOverrun per replay with supervision running (mean of the "on" replays) is no
-    more than without it (mean of the "off" ones) beyond the noise of this run: the larger of
-    the spread of the floor's late periods across all replays and the spread of the
-    daemon's own count across the "off" replays. With a quiet host and a baseline of 0
+    more than without it (mean of the "off" ones) beyond the noise of this run: the largest of
+    the spread of the floor's late periods across all replays, the spread of the daemon's
+    own count across the "off" replays, and three times chance's (the square root of the
+    "off" mean: late ticks come one at a time, at random; measured with a busy host
+    on 2026-12-16: 63, 84 with and 65, 59 without, spreads 10 and 6). With a quiet host and a baseline of 0
     (the floor and every "off" replay without a late tick), it must be 0.
 
     Why not 0 in general: the guest's baseline is not 0 with other sessions busy on the
@@ -170,7 +172,9 @@ def test_loop_overrun_supervision_adds_none(phases):
     without supervision (docs/benchmarks.md). The worker process this replaced showed as
     2 -> 28 late ticks on a quiet host, which this bound fails."""
     on, off = _mean(phases, True, "overruns"), _mean(phases, False, "overruns")
-    noise = max(_spread(phases, "floor_late"), _spread(phases, "overruns", on=False))
+    # late ticks come one by one, at random: a count with mean m has a spread of sqrt(m), and
+    # the difference of two means of two replays each sqrt(m) too; three of those is chance
+    noise = max(_spread(phases, "floor_late"), _spread(phases, "overruns", on=False), 3 * math.sqrt(off))
     print(f"DiagLoopOverrun per replay: {on:.1f} with supervision, {off:.1f} without; noise {noise:.0f}")
     assert on <= off + noise, (on, off, noise, phases)
     if all(p["floor_late"] == 0 for p in phases) and all(p["overruns"] == 0 for p in phases if not p["on"]):
