@@ -15,7 +15,8 @@ import numpy as np
 
 from tiltcan.offline.frames import FrameArrays
 from tiltcan.offline.wirevec import MessageLayout, crc8, raw, scaled
-from tiltcan.pipeline.inputs import _GAP_PERIODS, _PERIOD_SMOOTHING, _STEP_MAX, _STEP_MIN, INPUT_MESSAGE, InputState
+from tiltcan.offline.periods import span_periods
+from tiltcan.pipeline.inputs import INPUT_MESSAGE, InputState
 from tiltcan.wire.e2e import COUNTER_INVALID, COUNTER_MODULO, CounterVerdict
 
 if TYPE_CHECKING:
@@ -160,7 +161,7 @@ def _sequential(t: np.ndarray, counters: np.ndarray | None, idx: np.ndarray, nam
 def _all_accepted(t: np.ndarray, counters: np.ndarray | None, state: InputState, lost: np.ndarray,
                   idx: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
     """The common case over arrays: no counter 15, no repeated counter, time always moving on
-    (then every frame is accepted and only the period needs a loop). None otherwise."""
+    (then every frame is accepted). None otherwise."""
     n = t.size
     if n == 0 or state.frames or state.counter._last is not None:  # noqa: SLF001
         return None
@@ -174,23 +175,9 @@ def _all_accepted(t: np.ndarray, counters: np.ndarray | None, state: InputState,
         delta = np.diff(counters) % COUNTER_MODULO
         if (delta == 0).any():
             return None
-    # InputState.accept's period, frame by frame (dt > 0 here); after[j]: after frame j
-    after = [np.nan]
-    p = np.nan
-    gap, smooth, lo, hi = _GAP_PERIODS, _PERIOD_SMOOTHING, _STEP_MIN, _STEP_MAX
-    for d in dt.tolist():
-        if p != p:
-            p = d
-        elif d < gap * p:
-            # min(max(d, lo * p), hi * p), inline: a burst moves the estimate boundedly
-            step = lo * p
-            if d > step:
-                step = hi * p
-                if d < step:
-                    step = d
-            p = p + smooth * (step - p)
-        after.append(p)
-    period = np.asarray(after)
+    # InputState.accept's period after each frame (dt > 0 here), over the array
+    found = span_periods(t)
+    period = found.period
     if delta is not None:
         # CounterTracker.update: delta - 1 lost, plus whole laps of 15 when the time says so
         before = period[:-1]
@@ -202,4 +189,6 @@ def _all_accepted(t: np.ndarray, counters: np.ndarray | None, state: InputState,
         lost[idx[1:]] += delta - 1 + extra
         state.counter._last = int(counters[-1])  # noqa: SLF001
     state.last_time, state.period, state.frames = float(t[-1]), float(period[-1]), n
+    state.span_times.extend(t[found.anchor:].tolist())
+    state.intervals, state.block_max, state.prior_max = found.intervals, found.block_max, found.prior_max
     return np.ones(n, dtype=bool), period

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass, field
 
 from tiltcan.pipeline.settings import InputSettings, InputsSettings
@@ -18,15 +19,22 @@ INPUT_MESSAGE = {
     "yaw": "YawRate",
 }
 DEADLINE_PERIODS = 3.0  # default deadline: 3 x the observed period
-_PERIOD_SMOOTHING = 0.05  # weight of a new interval in the period estimate
-_GAP_PERIODS = 10.0  # an interval this many periods long is an outage, not a period
-# Each interval moves the period estimate as if it were within [0.8, 1.25] periods: a burst
-# (a sender or a receiver catching up after a stall: 50 frames microseconds apart) would
-# otherwise pull the period to nearly 0, after which every normal interval looked like an
-# outage (more than 10 periods), so the estimate stayed there: a deadline of microseconds
-# (INVALID while the sensor streamed) and thousands of "lost" frames per second (seen in
-# the UML guest under load). A real change of rate is still followed, by up to 1.25 % per frame.
-_STEP_MIN, _STEP_MAX = 0.8, 1.25
+# The period is measured over a span of frames, not smoothed interval by interval: a frame's
+# span is the time back to the frame SPAN_FRAMES before it (or to the first frame after the
+# last break), over the frames between. Receive delays are transient (the sender keeps its
+# schedule), so a span is off only by its two end frames' delays / SPAN_FRAMES, whatever came
+# between: a catch-up burst cannot walk it down, as it walked a smoothed estimate (each
+# bunched interval -1 %: a deadline of 4.4 ms for a 2 ms sensor, INVALID at normal 5 ms gaps,
+# seen in the UML guest). The span breaks (restarts at the frame) after an interval of
+# _GAP_PERIODS times the shorter of the two before it: an outage, or the end of a burst, so
+# a span never starts inside a burst. The period is the longest span of this block of
+# HOLD_FRAMES frames and of the block before: the spans within a burst (microseconds) are
+# outvoted by those before it, for bursts of up to HOLD_FRAMES frames. A sender that slows
+# down is followed within SPAN_FRAMES frames; one that speeds up within 2 x HOLD_FRAMES +
+# SPAN_FRAMES, the deadline erring long meanwhile.
+_GAP_PERIODS = 10.0
+SPAN_FRAMES = 16
+HOLD_FRAMES = 64
 
 
 @dataclass
@@ -40,6 +48,11 @@ class InputState:
     last_time: float = math.nan
     period: float = math.nan
     frames: int = 0
+    # the span: times of the last SPAN_FRAMES + 1 frames since the last break
+    span_times: deque = field(default_factory=lambda: deque(maxlen=SPAN_FRAMES + 1))
+    intervals: tuple[float, float] = (math.inf, math.inf)  # the last two, newest first
+    block_max: float = -math.inf   # longest span of this block of HOLD_FRAMES frames
+    prior_max: float = -math.inf   # ... and of the block before
 
     @property
     def seen(self) -> bool:
@@ -54,15 +67,23 @@ class InputState:
         return DEADLINE_PERIODS * self.period
 
     def accept(self, t: float) -> None:
-        """Record a frame received at ``t`` that passed every check."""
-        if self.seen:
+        """Record a frame received at ``t`` that passed every check (``t`` >= the last one's)."""
+        times = self.span_times
+        if self.frames:
             dt = t - self.last_time
-            period = self.period
-            if math.isnan(period):
-                self.period = dt if dt > 0 else math.nan
-            elif 0 <= dt < _GAP_PERIODS * period:
-                step = min(max(dt, _STEP_MIN * period), _STEP_MAX * period)
-                self.period = period + _PERIOD_SMOOTHING * (step - period)
+            last, before = self.intervals
+            if dt >= _GAP_PERIODS * (last if last < before else before):
+                times.clear()  # an outage or the end of a burst: the span restarts here
+            self.intervals = (dt, last)
+        if not self.frames % HOLD_FRAMES:
+            self.prior_max, self.block_max = self.block_max, -math.inf
+        times.append(t)
+        if len(times) > 1:
+            span = (t - times[0]) / (len(times) - 1)
+            if span > self.block_max:
+                self.block_max = span
+        longest = self.block_max if self.block_max > self.prior_max else self.prior_max
+        self.period = longest if longest > 0.0 else math.nan
         self.last_time = t
         self.frames += 1
 

@@ -1,0 +1,51 @@
+"""InputState's period estimate (pipeline/inputs.py) over a whole array of frame times.
+
+The same floating-point operations as ``InputState.accept``, in the same order per frame,
+so the result is bit-identical: where the span breaks depends only on the intervals, so
+the spans, the block maxima and the period are each one array expression.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from tiltcan.pipeline.inputs import _GAP_PERIODS, HOLD_FRAMES, SPAN_FRAMES
+
+
+@dataclass
+class Periods:
+    period: np.ndarray          # the period after each frame (nan while unknown)
+    anchor: int                 # index of the oldest frame in the last frame's span
+    intervals: tuple[float, float]
+    block_max: float
+    prior_max: float
+
+
+def span_periods(t: np.ndarray) -> Periods:
+    """The period after each frame of ``t`` (non-empty, non-decreasing) fed to a fresh InputState."""
+    n = t.size
+    j = np.arange(n)
+    dt = np.diff(t)
+    inf = np.full(2, np.inf)
+    # for frame k >= 1 (its interval dt[k-1]): the two intervals before, inf where none
+    last = np.concatenate((inf[:1], dt[:-1]))[:dt.size]
+    before = np.concatenate((inf, dt[:-2]))[:dt.size]
+    breaks = np.concatenate(([True], dt >= _GAP_PERIODS * np.minimum(last, before)))
+    first = np.maximum.accumulate(np.where(breaks, j, 0))   # the span's first possible frame
+    anchor = np.maximum(j - SPAN_FRAMES, first)
+    count = j - anchor
+    has = count > 0
+    span = np.full(n, -np.inf)
+    span[has] = (t[has] - t[anchor[has]]) / count[has]
+    blocks = -(-n // HOLD_FRAMES)
+    padded = np.full(blocks * HOLD_FRAMES, -np.inf)
+    padded[:n] = span
+    run = np.maximum.accumulate(padded.reshape(blocks, HOLD_FRAMES), axis=1)  # block_max
+    prior = np.concatenate(([-np.inf], run[:-1, -1]))                          # prior_max
+    longest = np.maximum(run, prior[:, None]).ravel()[:n]
+    period = np.where(longest > 0.0, longest, np.nan)
+    k = n - 1
+    intervals = (float(dt[-1]), float(dt[-2]) if n > 2 else np.inf) if n > 1 else (np.inf, np.inf)
+    return Periods(period, int(anchor[k]), intervals, float(run.ravel()[k]), float(prior[k // HOLD_FRAMES]))
