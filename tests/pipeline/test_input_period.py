@@ -79,6 +79,18 @@ def test_stalls_through_the_pipeline_keep_the_gyro_fresh(sensors):
     assert p.counters.frames_lost == 0 and gyro.period == pytest.approx(P, rel=1e-9)
 
 
+@pytest.mark.parametrize("offset", range(64))
+def test_a_burst_of_62_held_back_frames_at_any_alignment(offset):
+    """A 124 ms stall at 500 Hz: 62 frames arrive 10 us apart (the longest burst the 64-frame
+    hold outvotes, wherever it falls in a block): the period never drops below 2 ms."""
+    sent = [i * P for i in range(300 + offset + 300)]
+    stall = (300 + offset) * P + 0.0005
+    times = _received(sent, [(stall, 62 * P)])
+    _, after = _fed(times)
+    assert min(after[17:]) >= P * (1 - 1e-9)
+    assert after[-1] == pytest.approx(P, rel=1e-9)
+
+
 def test_a_sender_that_slows_down_is_followed_within_16_frames():
     """500 -> 250 Hz: the period is the new 4 ms after 16 frames at the new rate, and the
     input is never missing on the way (each 4 ms gap is inside the old 6 ms deadline)."""

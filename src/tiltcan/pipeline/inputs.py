@@ -29,7 +29,7 @@ DEADLINE_PERIODS = 3.0  # default deadline: 3 x the observed period
 # _GAP_PERIODS times the shorter of the two before it: an outage, or the end of a burst, so
 # a span never starts inside a burst. The period is the longest span of this block of
 # HOLD_FRAMES frames and of the block before: the spans within a burst (microseconds) are
-# outvoted by those before it, for bursts of up to HOLD_FRAMES frames. A sender that slows
+# outvoted by those before it, for bursts of up to HOLD_FRAMES - 2 frames. A sender that slows
 # down is followed within SPAN_FRAMES frames; one that speeds up within 2 x HOLD_FRAMES +
 # SPAN_FRAMES, the deadline erring long meanwhile.
 _GAP_PERIODS = 10.0
