@@ -11,6 +11,7 @@ close: that is tested here against the stream on every sample of several scenari
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -19,6 +20,7 @@ import pytest
 from tiltcan.config import load_settings
 from tiltcan.estimation.algorithms import accel_tilt
 from tiltcan.estimation.batch.run import accel_tilts
+from tiltcan.estimation.settings import AccelSettings
 from tiltcan.logs import FrameWriter
 from tiltcan.offline import estimates
 from tiltcan.offline.engine import ticks
@@ -51,11 +53,20 @@ def test_accel_tilt_per_sample_is_the_streams_scalar_function() -> None:
     assert np.array_equal(accel_tilts(ax, ay), want)
 
 
-@pytest.mark.parametrize("scenario, seed", [("bench", 1), ("rider-lean", 2), ("faults", 3)])
-def test_exempt_fields_equal_the_stream_exactly(tmp_path: Path, scenario: str, seed: int) -> None:
+# the accelerometer calibrated as `tiltcan calibrate --fit accel` writes it, so that adaptive's
+# still fusion takes the accelerometer too (uncalibrated it averages the filter alone)
+_CALIBRATED = AccelSettings(offset_x=0.03, offset_y=-0.02, offset_x_sigma=2e-4, offset_y_sigma=4e-4, calibrated=True)
+
+
+@pytest.mark.parametrize("scenario, seed, accel", [("bench", 1, None), ("rider-lean", 2, None), ("faults", 3, None),
+                                                   ("static", 4, _CALIBRATED), ("faults", 5, _CALIBRATED)])
+def test_exempt_fields_equal_the_stream_exactly(tmp_path: Path, scenario: str, seed: int,
+                                                accel: AccelSettings | None) -> None:
     settings, streams, fed = _streams_and_ticks(tmp_path, scenario, 8, seed)
-    twins, _, used = estimates.sample_estimates(settings.estimation, streams, fed, "twins")
-    stream, _, _ = estimates.sample_estimates(settings.estimation, streams, fed, "replay")
+    # adaptive runs (and is exact) only as the primary
+    e = dataclasses.replace(settings.estimation, primary="adaptive", accel=accel or settings.estimation.accel)
+    twins, _, used = estimates.sample_estimates(e, streams, fed, "twins")
+    stream, _, _ = estimates.sample_estimates(e, streams, fed, "replay")
     assert used == "twins"
     for name in sorted(estimates._EXACT):
         i = estimates.FIELDS.index(name)
@@ -71,7 +82,7 @@ def test_a_tick_near_a_boundary_replays_the_stream_up_to_it_only(tmp_path: Path,
     mid = fed.size // 2
     kalman = estimates.FIELDS.index("kalman")
     assert not np.array_equal(twins[:, kalman], stream[:, kalman], equal_nan=True)  # the halves can be told apart
-    monkeypatch.setattr(estimates, "_last_near_boundary", lambda est: mid)
+    monkeypatch.setattr(estimates, "_last_near_boundary", lambda est, names=(): mid)
     est, asin, used = estimates.sample_estimates(settings.estimation, streams, fed, "auto")
     assert used == "replay+twins"
     assert np.array_equal(est[: mid + 1], stream[: mid + 1], equal_nan=True)

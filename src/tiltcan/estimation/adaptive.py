@@ -28,6 +28,7 @@ from tiltcan.estimation.settings import AccelSettings, AdaptiveSettings, Pendulu
 from tiltcan.estimation.stillness import StillFusion
 
 _NAN = math.nan
+_NINF = -math.inf
 
 
 class NonlinearPendulum:
@@ -48,34 +49,44 @@ class NonlinearPendulum:
     angle. Linearised it is :class:`PendulumModel`'s L psi_dd + K psi_d + psi = K theta_d + J theta_dd.
     """
 
-    __slots__ = ("_k", "_l", "_j", "psi", "_p", "_u", "_t", "started")
+    __slots__ = ("_k", "_l", "_j", "psi", "_p", "_u", "_t", "started", "_phi", "_cphi", "_sphi")
 
     def __init__(self, pendulum: PendulumSettings) -> None:
         self.configure(pendulum)
         self.psi = self._p = self._u = self._t = 0.0
         self.started = False
+        self._phi: object = None  # the encoder angle cos/sin were computed for (the object itself)
+        self._cphi = self._sphi = 0.0
 
     def configure(self, pendulum: PendulumSettings) -> None:
         self._k, self._l, self._j = pendulum.damping, pendulum.inertia, pendulum.lever
 
     def _f(self, psi: float, p: float, u: float, cphi: float, sphi: float) -> tuple[float, float]:
+        """(psi_d, p_d) of the docstring's equations; :meth:`step` has it written out twice."""
         k, j = self._k, self._j
         psi_d = (p + j * u * cphi) / self._l
         return psi_d, -math.sin(psi) - k * (psi_d - u) - j * u * psi_d * sphi
 
     def step(self, t: float, rate_dps: float, phi_deg: float, restart: bool) -> None:
         u = rate_dps * DEG
-        ph = 0.0 if phi_deg != phi_deg else phi_deg * DEG
-        cphi, sphi = math.cos(ph), math.sin(ph)
-        if restart or not self.started or self._l <= 0.0:
-            self.psi = math.asin(max(-1.0, min(1.0, self._k * u)))  # steady state for this rate
-            self._p = -self._j * u * cphi
+        if phi_deg is not self._phi:  # a new encoder sample (~1 per gyro sample): its cos, sin
+            ph = 0.0 if phi_deg != phi_deg else phi_deg * DEG
+            self._cphi, self._sphi, self._phi = math.cos(ph), math.sin(ph), phi_deg
+        cphi, sphi = self._cphi, self._sphi
+        k, l, j = self._k, self._l, self._j
+        if restart or not self.started or l <= 0.0:
+            self.psi = math.asin(max(-1.0, min(1.0, k * u)))  # steady state for this rate
+            self._p = -j * u * cphi
             self._u, self._t, self.started = u, t, True
             return
         h = t - self._t
-        psi, p = self.psi, self._p
-        d1, e1 = self._f(psi, p, self._u, cphi, sphi)
-        d2, e2 = self._f(psi + h * d1, p + h * e1, u, cphi, sphi)
+        psi, p, u0 = self.psi, self._p, self._u
+        # Heun: _f at the start (rate u0) and at the Euler end point (rate u), written out
+        d1 = (p + j * u0 * cphi) / l
+        e1 = -math.sin(psi) - k * (d1 - u0) - j * u0 * d1 * sphi
+        p1 = psi + h * d1
+        d2 = (p + h * e1 + j * u * cphi) / l
+        e2 = -math.sin(p1) - k * (d2 - u) - j * u * d2 * sphi
         psi = psi + 0.5 * h * (d1 + d2)
         if not -3.0 < psi < 3.0:  # over the top (or a non-finite input): restart at the steady state
             self.started = False
@@ -135,13 +146,23 @@ class AdaptiveTilt:
         return min(max(self._gain * self._s, self._rmin), self._rmax)
 
     def on_gyro(self, t: float, rate: float, gap: bool) -> None:
-        self._kf_gyro(t, rate, gap)
-        if self._nonlinear:
-            self.nmodel.step(t, rate - self.bias_or_zero, self._phi, gap)
+        # the per-sample path written out (bias_or_zero, kf_angle and _kf_gyro's usual case
+        # inline): it runs at the gyro's rate, here and in the batch engine (estimation/batch/adaptive.py)
+        if gap or self._gt == _NINF:
+            self._kf_gyro(t, rate, gap)
         else:
-            self.pmodel.step(t, rate - self.bias_or_zero, gap)
-        if self._still_on and self.initialised:
-            if self.still.on_gyro(t, rate, self.engine.b, self.engine.P11, self.kf_angle, gap):
+            dt = t - self._gt
+            self._acc += 0.5 * (self._gv + rate) * dt  # trapezoid
+            self._acc_dt += dt
+            self._gt, self._gv = t, rate
+        e = self.engine
+        init = self.initialised
+        if self._nonlinear:
+            self.nmodel.step(t, rate - (e.b if init else 0.0), self._phi, gap)
+        else:
+            self.pmodel.step(t, rate - (e.b if init else 0.0), gap)
+        if self._still_on and init:
+            if self.still.on_gyro(t, rate, e.b, e.P11, e.theta + self._acc - e.b * self._acc_dt, gap):
                 self._reseed()
 
     def on_accel(self, ax: float, ay: float) -> None:
@@ -169,8 +190,16 @@ class AdaptiveTilt:
         self._phi = phi
         if self._still_on:
             self.still.on_pendulum(phi)
-        psi = self.nmodel.psi_deg if self._nonlinear else self.pmodel.psi_deg
-        if psi != psi:
+        if self._nonlinear:
+            nm = self.nmodel
+            if not nm.started:
+                return
+            psi = nm.psi * RAD  # psi_deg
+        else:
+            psi = self.pmodel.psi_deg
+            if psi != psi:
+                return
+        if self.initialised and t < self._next:  # between updates (on_measurement's usual exit)
             return
         self.on_measurement(t, phi + psi)
 

@@ -261,10 +261,10 @@ STAGES = 3  # read, run, write: what ``progress`` counts
 def batch_models(settings: "Settings") -> bool:
     """True when the batch path models everything ``settings`` switch on.
 
-    Live supervision (it changes the parameters mid-log), turn compensation (the
-    optional vehicle inputs) and the ``adaptive`` primary (no batch twin yet) are not in
-    the batch twins: with any of them on, the batch engine runs the streaming pipeline
-    instead, so the bytes stay the same."""
+    Live supervision (it changes the parameters mid-log) and turn compensation (the
+    optional vehicle inputs) are not in the batch twins: with either on, the batch engine
+    runs the streaming pipeline instead, so the bytes stay the same. (The ``adaptive``
+    primary is: its twin runs the streaming estimator object, estimation/batch/adaptive.py.)"""
     from tiltcan.estimation.batch import ANGLES
 
     e = settings.estimation

@@ -11,6 +11,12 @@ with the streaming bank to 1e-9 deg, not to the last bit; the output is quantise
 clear of a rounding boundary of its signal by more than that tolerance. Otherwise
 (and for settings the twins do not model) the samples are replayed through the
 streaming :class:`EstimatorBank` in a tight loop: exact by construction.
+
+Some values are bit-identical to the stream's (``_EXACT``, tested): the accelerometer
+and pendulum angles (the stream's own float operations) and ``adaptive`` (the batch twin
+runs the streaming estimator object itself, ``estimation/batch/adaptive.py``). With the
+output FIR on, every angle goes through the batch FIR, which sums in another order: then
+none is exempt.
 """
 
 from __future__ import annotations
@@ -31,7 +37,8 @@ TWIN_TOLERANCE_DEG = 1e-9  # tests/estimation/test_batch.py: twins vs the stream
 _ENCODED = ("accel", "pendulum", "alg1", "alg2", "alg3", "kalman", "rate", "gyro_bias")
 # computed by the twins with the stream's own float operations (bit-identical, tested in
 # tests/logs/test_batch_exact_fields.py): no rounding boundary can split them
-_EXACT = frozenset({"accel", "pendulum"})
+_EXACT = frozenset({"accel", "pendulum", "adaptive"})
+_UNCERTAIN = tuple(n for n in _ENCODED if n not in _EXACT)
 _SCALE = 0.001  # deg and deg/s of TiltEstimate, TiltAlgorithms*, DiagGyroBias
 
 
@@ -67,7 +74,7 @@ def sample_estimates(settings: "EstimationSettings", streams: "dict[str, InputSt
     if engine != "replay":
         twin = _twins(settings, ev, fed_before)
         if twin is not None:
-            last = -1 if engine == "twins" else _last_near_boundary(twin[0])
+            last = -1 if engine == "twins" else _last_near_boundary(twin[0], _encoded(settings))
             if last < 0:
                 return twin[0], twin[1], "twins"
             # the stream up to the last tick whose value the twins cannot round with certainty;
@@ -82,10 +89,11 @@ def sample_estimates(settings: "EstimationSettings", streams: "dict[str, InputSt
 
 def _twins(settings: "EstimationSettings", ev: _Events,
            fed_before: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
-    from tiltcan.estimation.batch import BatchInputs, run_batch
+    from tiltcan.estimation.batch import VALUES, BatchBank, BatchInputs
     from tiltcan.estimation.batch.result import take
 
-    res = run_batch(settings, BatchInputs.from_events(ev.kind, ev.t, ev.a, ev.b))
+    bank = BatchBank(BatchInputs.from_events(ev.kind, ev.t, ev.a, ev.b))
+    res = bank.run(settings, tuple(n for n in VALUES if n != "adaptive"))
     e = fed_before - 1
     seen = e >= 0
     ee = np.maximum(e, 0)
@@ -100,6 +108,8 @@ def _twins(settings: "EstimationSettings", ev: _Events,
             est[:, i] = np.where(seen, picked, getattr(initial, name))
         else:
             est[:, i] = float(getattr(initial, name))
+    if settings.primary == "adaptive":  # its streaming object, read at the ticks only
+        est[:, FIELDS.index("adaptive")] = bank.adaptive_at(settings, e)
     k, l, m, nn = res.alg3_params
     for name, value in (("k", k), ("l", l), ("m", m), ("n", nn)):
         est[:, FIELDS.index(name)] = value
@@ -109,14 +119,21 @@ def _twins(settings: "EstimationSettings", ev: _Events,
     return est, asin
 
 
-def _last_near_boundary(est: np.ndarray) -> int:
-    """The last tick at which an encoded value lies within the twins' tolerance of a
-    rounding boundary (-1: none); there the stream alone decides the bytes."""
+def _encoded(settings: "EstimationSettings") -> tuple[str, ...]:
+    """The encoded values a twin may round otherwise than the stream: all but the exact ones
+    (every one with the output FIR on); the primary among them when it is none of _ENCODED."""
+    names = _ENCODED + ((settings.primary,) if settings.primary not in _ENCODED else ())
+    if settings.output_filter.enabled:
+        return names
+    return tuple(n for n in names if n not in _EXACT)
+
+
+def _last_near_boundary(est: np.ndarray, names: tuple[str, ...] = _UNCERTAIN) -> int:
+    """The last tick at which one of the encoded values ``names`` lies within the twins'
+    tolerance of a rounding boundary (-1: none); there the stream alone decides the bytes."""
     margin = 2 * TWIN_TOLERANCE_DEG / _SCALE
     last = -1
-    for name in _ENCODED:
-        if name in _EXACT:
-            continue
+    for name in names:
         x = est[:, FIELDS.index(name)] / _SCALE
         with np.errstate(invalid="ignore"):
             near = np.flatnonzero(np.abs(x - np.floor(x) - 0.5) < margin)  # nan compares False

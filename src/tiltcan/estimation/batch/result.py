@@ -9,7 +9,7 @@ from tiltcan.estimation.bank import Estimates
 
 Array = NDArray[np.float64]
 Index = NDArray[np.int64]
-ANGLES = ("accel", "pendulum", "alg1", "alg2", "alg3", "kalman", "model")
+ANGLES = ("accel", "pendulum", "alg1", "alg2", "alg3", "kalman", "model", "adaptive")
 VALUES = (*ANGLES, "rate", "gyro_bias")
 
 

@@ -18,6 +18,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from tiltcan.estimation.algorithms import DEG, RAD, accel_tilt
+from tiltcan.estimation.batch.adaptive import adaptive_angles
 from tiltcan.estimation.batch.core import (
     Z_ALG3, Z_FIXED, Z_MODEL, Blocks, CoreSet, CoreTrace, blocks, run_core, schedule,
 )
@@ -310,6 +311,9 @@ class BatchBank:
                 src["gyro_bias"] = (bias, st)
         if "alg3" in want:
             src["alg3"] = (alg3, pa)
+        if "adaptive" in want:  # nan unless it is the primary, as the bank runs it
+            src["adaptive"] = self._adaptive(s) if s.primary == "adaptive" else (
+                np.zeros(0), np.full(self.t.size, -1, dtype=np.int64))
         src = {name: src[name] for name in VALUES if name in src}
         if s.output_filter.enabled:
             src.update(self._filtered(s, src))
@@ -319,6 +323,37 @@ class BatchBank:
         clip_event = np.zeros(self.t.size, dtype=bool)
         clip_event[self.p_event] = closed["clipped"]
         return BatchResult(self.t, src, clip_event, (a3.k, a3.l, a3.m, a3.n))
+
+    def _adaptive(self, s: EstimationSettings) -> tuple[Array, Index]:
+        """``adaptive`` after every used sample (its streaming object over them, exact; cached)."""
+        key = ("adaptive", s.adaptive, s.pendulum, s.still, s.accel, s.gap_s)
+        return self._cached(key, lambda: (adaptive_angles(s, *self._used_samples()), np.cumsum(self.used) - 1))
+
+    def adaptive_at(self, s: EstimationSettings, events: Index) -> Array:
+        """``adaptive`` as the bank reports it right after each event of ``events`` (feed order;
+        -1: before any), nan unless it is the primary. Runs the estimator once, reading it only
+        there (the output FIR needs it after every sample: then through :meth:`run`)."""
+        events = np.asarray(events, dtype=np.int64)
+        if s.primary != "adaptive":
+            return np.full(events.size, np.nan)
+        if s.output_filter.enabled:
+            return self.run(s, ("adaptive",))["adaptive"][events] if events.size else np.zeros(0)
+        used_at = np.concatenate(([-1], np.cumsum(self.used) - 1))[events + 1]  # last used sample
+        reads = np.unique(used_at[used_at >= 0])
+        values = adaptive_angles(s, *self._used_samples(), reads=reads)
+        out = take(values, np.where(used_at >= 0, np.searchsorted(reads, used_at), -1))
+        off = float(s.mount_offset)
+        return out - off if off else out
+
+    def _used_samples(self) -> tuple[NDArray[np.int8], Array, Array, Array]:
+        """(kind, t, value, AccelY) of each used sample in feed order."""
+        i = self.inputs
+        ue = np.flatnonzero(self.used)
+        rows = i.flat_rows()[ue]
+        other = np.zeros(i.other_t.size)
+        a = np.concatenate([i.pendulum_deg, i.gyro_dps, i.accel_x, other])[rows]
+        b = np.concatenate([np.full(i.pendulum_t.size + i.gyro_t.size, np.nan), i.accel_y, other])[rows]
+        return i.kind[ue], self.t[ue], a, b
 
     def _filtered(self, s: EstimationSettings, src: dict[str, tuple[Array, Index]]) -> dict[str, tuple[Array, Index]]:
         """The output FIR on each angle (channels are independent), per event."""
