@@ -137,6 +137,13 @@ def test_error_remote_and_nan_frames_take_the_python_can_reader(tmp_path):
 @pytest.mark.parametrize("overrides", [
     {"estimation.primary": "alg2"},
     {"estimation.primary": "accel"},
+    {"estimation.primary": "kalman"},  # the default until issue 10's adaptive became it
+    # the adaptive primary's still fusion with a calibrated accelerometer, its mounting zero, and
+    # the output FIR (then its value goes through the batch FIR, not exact: the boundary check applies)
+    {"estimation.accel.calibrated": True, "estimation.accel.offset_x": 0.03, "estimation.accel.offset_y": -0.02},
+    {"estimation.mount_offset": 0.37},
+    {"estimation.primary": "adaptive", "estimation.output_filter.enabled": True},
+    {"estimation.adaptive.nonlinear": False},
     {"inputs.gyro.e2e": False},
     {"inputs.pendulum.deadline_s": 0.004},
     {"estimation.output_filter.enabled": True},
@@ -153,12 +160,11 @@ def test_settings_variants(faults_frames, overrides, tmp_path):
 
 @pytest.mark.parametrize("overrides", [
     {"estimation.turn.enabled": True},
-    {"estimation.primary": "adaptive"},
     {"supervision.enabled": True, "supervision.interval_s": 2.0, "supervision.window_s": 2.0,
      "supervision.apply_after_s": 0.5, "supervision.warmup_s": 0.5},
 ])
 def test_what_the_twins_do_not_model_runs_the_stream(overrides, tmp_path):
-    """Turn compensation, live supervision and the adaptive primary change the estimates in
+    """Turn compensation and live supervision change the estimates in
     ways the batch twins do not model: the batch engine must hand those logs to the streaming pipeline, same bytes.
     Each must change the output (else the override tested nothing)."""
     src = _write(list(iter_frames(simulate("turn", seconds=8.0, seed=3))), tmp_path / "turn.log")
@@ -167,6 +173,23 @@ def test_what_the_twins_do_not_model_runs_the_stream(overrides, tmp_path):
     (tmp_path / "plain").mkdir()
     plain, _ = _both(src, tmp_path / "plain")
     assert plain != stream
+
+
+def test_adaptive_still_fusion_runs_in_the_batch_engine_with_the_same_bytes(tmp_path):
+    """The default primary, adaptive, through a still hold with its still fusion on a calibrated
+    accelerometer: the batch engine's own path (its twin runs the streaming estimator object),
+    not a fallback to the stream; same bytes; and TiltAngle differs from the Kalman filter's."""
+    from tiltcan.offline.engine import batch_models
+
+    src = _write(list(iter_frames(simulate("static", seconds=10.0, seed=7))), tmp_path / "static.log")
+    over = {"estimation.accel.calibrated": True, "estimation.accel.offset_x": 0.03, "estimation.accel.offset_y": -0.02}
+    assert load_settings(overrides=over).estimation.primary == "adaptive"
+    assert batch_models(load_settings(overrides=over))
+    stream, batch = _both(src, tmp_path, **over)
+    assert stream == batch
+    (tmp_path / "kalman").mkdir()
+    kalman, _ = _both(src, tmp_path / "kalman", **over, **{"estimation.primary": "kalman"})
+    assert kalman != batch
 
 
 def test_a_frame_perturbed_changes_the_output(faults_frames, tmp_path):

@@ -16,6 +16,8 @@ VARIANTS = [
     {"outputs.algorithms_cycle_ms": 5, "outputs.params_cycle_ms": 1000},
     {"estimation.primary": "alg2"},
     {"estimation.primary": "accel"},
+    {"estimation.primary": "kalman"},
+    {"estimation.primary": "kalman", "estimation.kalman.measurement": "accel"},
     {"estimation.kalman.measurement": "accel"},
     {"inputs.gyro.deadline_s": 0.5, "inputs.default_deadline_s": 2.0},
 ]
