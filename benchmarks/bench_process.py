@@ -1,6 +1,6 @@
 """``tiltcan process`` at fleet scale: real-time factor, frames/s per core, 1 -> 2 jobs, Dask.
 
-    python benchmarks/bench_process.py [--runs N] [--no-dask]
+    python benchmarks/bench_process.py [--runs N] [--no-dask] [--fleet-seconds S] [--set KEY=VALUE ...]
 
 1. Real-time factor of ``tiltcan process`` on a 30 s log of three sensors at 1 kHz
    (90,000 frames), end to end as a user runs it (a fresh ``python -m tiltcan`` process,
@@ -20,6 +20,8 @@
    and the cluster's own start-up and shut-down time.
 
 Prints markdown table rows for docs/benchmarks.md, with the load average before and after.
+``--set`` passes settings to every run (e.g. ``--set estimation.primary=kalman``, the default
+primary before issue 10 made it ``adaptive``).
 """
 
 from __future__ import annotations
@@ -61,8 +63,13 @@ def _log(tmp: Path, seconds: float = SECONDS, blf: bool = True) -> tuple[Path, P
     return paths[0], paths[1] if blf else None, len(frames)
 
 
+SETTINGS: list[str] = []  # --set KEY=VALUE, passed to every run
+
+
 def _cmd(args: list[str], one_core: bool) -> list[str]:
     base = [sys.executable, "-m", "tiltcan", "process", *args, "-q"]
+    for item in SETTINGS:
+        base += ["--set", item]
     if one_core and shutil.which("taskset"):
         return ["taskset", "-c", "0", *base]
     return base
@@ -91,7 +98,7 @@ def _warm(path: Path, runs: int) -> float:
     from tiltcan.config import load_settings
     from tiltcan.offline.engine import process_log_batch
 
-    settings = load_settings()
+    settings = load_settings(overrides=dict(item.split("=", 1) for item in SETTINGS) or None)
     out = path.with_name("warm" + path.suffix)
     process_log_batch(path, out, settings)
     times = []
@@ -131,12 +138,16 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--no-dask", action="store_true", help="skip the LocalCluster figures")
     parser.add_argument("--fleet-seconds", type=float, default=300.0,
                         help="length of each of the 8 fleet-sized logs for the jobs 1 vs 2 figure (0: skip), default 300")
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                        help="a setting for every run, e.g. estimation.primary=kalman (repeatable)")
     args = parser.parse_args(argv)
+    SETTINGS[:] = args.set
     runs = args.runs
     had_cache = any(PACKAGE.rglob("__pycache__"))
     load0 = os.getloadavg()
     print(f"machine: {platform.machine()} {platform.processor() or ''}, {os.cpu_count()} cores, "
-          f"Python {platform.python_version()}; load average {load0[0]:.1f} {load0[1]:.1f}; medians of {runs} runs")
+          f"Python {platform.python_version()}; load average {load0[0]:.1f} {load0[1]:.1f}; medians of {runs} runs"
+          + (f"; settings {' '.join(SETTINGS)}" if SETTINGS else "; default settings"))
     try:
         with tempfile.TemporaryDirectory(prefix="tiltcan-bench-") as tmp_s:
             tmp = Path(tmp_s)

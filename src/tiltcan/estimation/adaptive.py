@@ -29,6 +29,7 @@ from tiltcan.estimation.stillness import StillFusion
 
 _NAN = math.nan
 _NINF = -math.inf
+_sin = math.sin
 
 
 class NonlinearPendulum:
@@ -49,17 +50,18 @@ class NonlinearPendulum:
     angle. Linearised it is :class:`PendulumModel`'s L psi_dd + K psi_d + psi = K theta_d + J theta_dd.
     """
 
-    __slots__ = ("_k", "_l", "_j", "psi", "_p", "_u", "_t", "started", "_phi", "_cphi", "_sphi")
+    __slots__ = ("_k", "_l", "_j", "_klj", "psi", "_p", "_u", "_t", "started", "_trig")
 
     def __init__(self, pendulum: PendulumSettings) -> None:
         self.configure(pendulum)
         self.psi = self._p = self._u = self._t = 0.0
         self.started = False
-        self._phi: object = None  # the encoder angle cos/sin were computed for (the object itself)
-        self._cphi = self._sphi = 0.0
+        # (the encoder angle object cos/sin were computed for, cos phi, sin phi)
+        self._trig: tuple[object, float, float] = (None, 1.0, 0.0)
 
     def configure(self, pendulum: PendulumSettings) -> None:
         self._k, self._l, self._j = pendulum.damping, pendulum.inertia, pendulum.lever
+        self._klj = (self._k, self._l, self._j)  # one load per step
 
     def _f(self, psi: float, p: float, u: float, cphi: float, sphi: float) -> tuple[float, float]:
         """(psi_d, p_d) of the docstring's equations; :meth:`step` has it written out twice."""
@@ -69,11 +71,12 @@ class NonlinearPendulum:
 
     def step(self, t: float, rate_dps: float, phi_deg: float, restart: bool) -> None:
         u = rate_dps * DEG
-        if phi_deg is not self._phi:  # a new encoder sample (~1 per gyro sample): its cos, sin
+        seen, cphi, sphi = self._trig
+        if phi_deg is not seen:  # a new encoder sample (the same object is the same value): its cos, sin
             ph = 0.0 if phi_deg != phi_deg else phi_deg * DEG
-            self._cphi, self._sphi, self._phi = math.cos(ph), math.sin(ph), phi_deg
-        cphi, sphi = self._cphi, self._sphi
-        k, l, j = self._k, self._l, self._j
+            cphi, sphi = math.cos(ph), math.sin(ph)
+            self._trig = (phi_deg, cphi, sphi)
+        k, l, j = self._klj
         if restart or not self.started or l <= 0.0:
             self.psi = math.asin(max(-1.0, min(1.0, k * u)))  # steady state for this rate
             self._p = -j * u * cphi
@@ -82,11 +85,12 @@ class NonlinearPendulum:
         h = t - self._t
         psi, p, u0 = self.psi, self._p, self._u
         # Heun: _f at the start (rate u0) and at the Euler end point (rate u), written out
-        d1 = (p + j * u0 * cphi) / l
-        e1 = -math.sin(psi) - k * (d1 - u0) - j * u0 * d1 * sphi
+        ju0, ju = j * u0, j * u  # (j * u) * x, as j * u * x evaluates
+        d1 = (p + ju0 * cphi) / l
+        e1 = -_sin(psi) - k * (d1 - u0) - ju0 * d1 * sphi
         p1 = psi + h * d1
-        d2 = (p + h * e1 + j * u * cphi) / l
-        e2 = -math.sin(p1) - k * (d2 - u) - j * u * d2 * sphi
+        d2 = (p + h * e1 + ju * cphi) / l
+        e2 = -_sin(p1) - k * (d2 - u) - ju * d2 * sphi
         psi = psi + 0.5 * h * (d1 + d2)
         if not -3.0 < psi < 3.0:  # over the top (or a non-finite input): restart at the steady state
             self.started = False
@@ -110,6 +114,8 @@ class AdaptiveTilt:
         self.still = StillFusion(still or StillSettings(), accel or AccelSettings())
         self.pmodel = PendulumModel(pendulum)
         self.nmodel = NonlinearPendulum(pendulum)
+        # bound once: on_gyro calls them per gyro sample
+        self._still_gyro, self._nstep, self._pstep = self.still.on_gyro, self.nmodel.step, self.pmodel.step
         self._phi = _NAN
 
         self.initialised = False
@@ -158,12 +164,17 @@ class AdaptiveTilt:
         e = self.engine
         init = self.initialised
         if self._nonlinear:
-            self.nmodel.step(t, rate - (e.b if init else 0.0), self._phi, gap)
+            self._nstep(t, rate - (e.b if init else 0.0), self._phi, gap)
         else:
-            self.pmodel.step(t, rate - (e.b if init else 0.0), gap)
+            self._pstep(t, rate - (e.b if init else 0.0), gap)
         if self._still_on and init:
-            if self.still.on_gyro(t, rate, e.b, e.P11, e.theta + self._acc - e.b * self._acc_dt, gap):
+            if self._still_gyro(t, rate, e.b, e.P11, e.theta + self._acc - e.b * self._acc_dt, gap):
                 self._reseed()
+
+    @property
+    def uses_accel(self) -> bool:
+        """False when :meth:`on_accel` does nothing (still fusion off, or no accelerometer calibration)."""
+        return self._still_on and self.still.uses_accel
 
     def on_accel(self, ax: float, ay: float) -> None:
         """An accelerometer sample, m/s^2 (the still fusion's; the filter does not measure it)."""

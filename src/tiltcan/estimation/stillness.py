@@ -44,6 +44,7 @@ from tiltcan.estimation.settings import AccelSettings, StillSettings
 DRIFT_DEG = 0.02  # the filter's block mean may leave its still mean by 4x its jitter + this
 DRIFT_BLOCKS = 3  # ... for this many blocks in a row
 MIN_TRUST_S = 2.0  # the accelerometer alone, and a re-seed of the filter, need this much still time
+_NINF = -math.inf
 HANN_BLOCKS = 600  # the tapered mean spans at most this many blocks (60 s of 0.1 s)
 
 
@@ -97,6 +98,11 @@ class StillFusion:
         self._K0 = 0.0  # the first block's filter mean (the regression's origin)
         self._L = [0.0] * 6  # n, sum x, x^2, k, x k, k^2 of the filter's block means (x: time)
 
+    @property
+    def uses_accel(self) -> bool:
+        """False when :meth:`on_accel` does nothing (no accelerometer calibration)."""
+        return self._use_accel
+
     def on_accel(self, ax: float, ay: float) -> None:
         if not self._use_accel:
             return
@@ -120,7 +126,7 @@ class StillFusion:
                 gap: bool) -> bool:
         """One gyro sample; ``bias``/``bias_var`` and ``kf_angle`` are the filter's. True when
         stillness has just ended (the caller re-seeds the filter from :attr:`exit_state`)."""
-        if gap or self._t == -math.inf:
+        if gap or self._t == _NINF:
             ended = self.still
             self._exit_state()
             self.reset()

@@ -5,9 +5,10 @@ innovation-adaptive measurement noise, the still fusion) is a recursion with bra
 and no closed form to vectorise. Its own streaming object,
 :class:`~tiltcan.estimation.adaptive.AdaptiveTilt`, is fed the very samples
 :class:`~tiltcan.estimation.bank.EstimatorBank` feeds it, in feed order, with the gyro's
-gap flag by the bank's rule (``GyroChannel``: more than ``gap_s`` after the previous used
-gyro sample, and the first): equal to the stream bit for bit, by construction, at the
-streaming step's cost (~1 us per sample, benchmarks/bench_adaptive.py).
+gap flag by the bank's rule (``GyroChannel.push``: the first used gyro sample, and each more
+than ``gap_s`` after the previous one): equal to the stream bit for bit, by construction,
+at the streaming step's cost (benchmarks/bench_adaptive.py). Accelerometer samples are
+skipped when the estimator does nothing with them (``AdaptiveTilt.uses_accel``).
 """
 
 from __future__ import annotations
@@ -18,44 +19,59 @@ import numpy as np
 from numpy.typing import NDArray
 
 from tiltcan.estimation.adaptive import AdaptiveTilt
-from tiltcan.estimation.batch.inputs import GYRO, PENDULUM
+from tiltcan.estimation.batch.adaptive_fast import applies, run_fast
+from tiltcan.estimation.batch.inputs import ACCEL, GYRO, PENDULUM
 from tiltcan.estimation.settings import EstimationSettings
 
 Array = NDArray[np.float64]
 
 
 def adaptive_angles(settings: EstimationSettings, kind: NDArray[np.int8], t: Array, a: Array, b: Array,
-                    reads: NDArray[np.int64] | None = None) -> Array:
+                    reads: NDArray[np.int64] | None = None, fast: bool = True) -> Array:
     """``AdaptiveTilt.angle`` (deg, before any mounting offset) after used samples ``reads``
     (sorted positions into ``kind``/``t``/``a``/``b``; all of them if None).
 
     ``kind[i]``: PENDULUM, GYRO or ACCEL of used sample ``i`` in feed order; ``a[i]`` its phi
-    (deg), rate (deg/s) or AccelX, ``b[i]`` AccelY (m/s^2)."""
+    (deg), rate (deg/s) or AccelX, ``b[i]`` AccelY (m/s^2). ``fast``: the hot path in locals
+    (``adaptive_fast.py``) where it applies; False: the streaming methods per sample."""
     est = AdaptiveTilt(settings.adaptive, settings.pendulum, settings.still, settings.accel)
-    n = int(kind.size)
-    at = np.arange(n, dtype=np.int64) if reads is None else np.asarray(reads, dtype=np.int64)
-    out = np.full(at.size, np.nan)
-    if not at.size:
-        return out
+    at = np.arange(kind.size, dtype=np.int64) if reads is None else np.asarray(reads, dtype=np.int64)
+    before = est.angle  # what a read before any sample gives
+    keep = np.ones(kind.size, dtype=bool) if est.uses_accel else kind != ACCEL
+    pos = np.cumsum(keep) - 1  # per sample: the last kept one at or before it (-1: none)
+    stops = np.unique(pos[at][pos[at] >= 0]) if at.size else np.zeros(0, dtype=np.int64)
+    k, t, a, b = kind[keep], t[keep], a[keep], b[keep]
+    ks, ts, xs, ys = k.tolist(), t.tolist(), a.tolist(), b.tolist()
+    if fast and applies(est):
+        got = run_fast(est, ks, ts, xs, ys, (stops + 1).tolist(), settings.gap_s)
+    else:
+        got = _run(est, ks, ts, xs, ys, (stops + 1).tolist(), settings.gap_s)
+    values = np.asarray(got, dtype=np.float64)
+    out = np.full(at.size, before)
+    if at.size:
+        p = pos[at]
+        ok = p >= 0
+        out[ok] = values[np.searchsorted(stops, p[ok])]
+    return out
+
+
+def _run(est: AdaptiveTilt, ks: list[int], ts: list[float], xs: list[float], ys: list[float],
+         stops: list[int], gap_s: float) -> list[float]:
+    """The streaming methods sample by sample; ``est.angle`` after each ``stops[i]`` samples."""
     on_p, on_g, on_a = est.on_pendulum, est.on_gyro, est.on_accel
     angle = type(est).angle.fget
-    gap_s = settings.gap_s
-    last_g = -math.inf
-    ks, ts, xs, ys = kind.tolist(), t.tolist(), a.tolist(), b.tolist()
-    i = 0
     got = []
-    for stop in (at + 1).tolist():
-        while i < stop:
-            k = ks[i]
-            tt = ts[i]
-            if k == GYRO:
-                on_g(tt, xs[i], tt - last_g > gap_s)
+    start = 0
+    last_g = -math.inf
+    for stop in stops:
+        for kk, tt, x, y in zip(ks[start:stop], ts[start:stop], xs[start:stop], ys[start:stop]):
+            if kk == GYRO:
+                on_g(tt, x, tt - last_g > gap_s)  # GyroChannel.push's gap rule
                 last_g = tt
-            elif k == PENDULUM:
-                on_p(tt, xs[i])
+            elif kk == PENDULUM:
+                on_p(tt, x)
             else:
-                on_a(xs[i], ys[i])
-            i += 1
+                on_a(x, y)
+        start = stop
         got.append(angle(est))
-    out[:] = got
-    return out
+    return got
