@@ -13,10 +13,10 @@ clear of a rounding boundary of its signal by more than that tolerance. Otherwis
 streaming :class:`EstimatorBank` in a tight loop: exact by construction.
 
 Some values are bit-identical to the stream's (``_EXACT``, tested): the accelerometer
-and pendulum angles (the stream's own float operations) and ``adaptive`` (the batch twin
-runs the streaming estimator object itself, ``estimation/batch/adaptive.py``). With the
-output FIR on, every angle goes through the batch FIR, which sums in another order: then
-none is exempt.
+and pendulum angles (the stream's own float operations) and ``adaptive`` (its twin feeds
+the streaming estimator object, with the usual samples' float operations repeated in order
+in locals, ``estimation/batch/adaptive.py``). With the output FIR on, every angle goes
+through the batch FIR, which sums in another order: then none is exempt.
 """
 
 from __future__ import annotations

@@ -6,9 +6,12 @@ and no closed form to vectorise. Its own streaming object,
 :class:`~tiltcan.estimation.adaptive.AdaptiveTilt`, is fed the very samples
 :class:`~tiltcan.estimation.bank.EstimatorBank` feeds it, in feed order, with the gyro's
 gap flag by the bank's rule (``GyroChannel.push``: the first used gyro sample, and each more
-than ``gap_s`` after the previous one): equal to the stream bit for bit, by construction,
-at the streaming step's cost (benchmarks/bench_adaptive.py). Accelerometer samples are
-skipped when the estimator does nothing with them (``AdaptiveTilt.uses_accel``).
+than ``gap_s`` after the previous one). The usual samples run in locals
+(:mod:`~tiltcan.estimation.batch.adaptive_fast`, the same float operations in the same
+order, the rest handed to the object's own methods); ``fast=False`` feeds every sample to
+the object's methods (the reference: tests/estimation/test_adaptive_batch.py holds the two
+bit-identical). Accelerometer samples are skipped when the estimator does nothing with them
+(``AdaptiveTilt.uses_accel``).
 """
 
 from __future__ import annotations
