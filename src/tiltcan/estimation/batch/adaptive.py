@@ -42,7 +42,7 @@ def adaptive_angles(settings: EstimationSettings, kind: NDArray[np.int8], t: Arr
     before = est.angle  # what a read before any sample gives
     keep = np.ones(kind.size, dtype=bool) if est.uses_accel else kind != ACCEL
     pos = np.cumsum(keep) - 1  # per sample: the last kept one at or before it (-1: none)
-    stops = np.unique(pos[at][pos[at] >= 0]) if at.size else np.zeros(0, dtype=np.int64)
+    stops = sorted_unique(pos[at][pos[at] >= 0])
     k, t, a, b = kind[keep], t[keep], a[keep], b[keep]
     ks, ts, xs, ys = k.tolist(), t.tolist(), a.tolist(), b.tolist()
     if fast and applies(est):
@@ -56,6 +56,12 @@ def adaptive_angles(settings: EstimationSettings, kind: NDArray[np.int8], t: Arr
         ok = p >= 0
         out[ok] = values[np.searchsorted(stops, p[ok])]
     return out
+
+
+def sorted_unique(x: NDArray[np.int64]) -> NDArray[np.int64]:
+    """``np.unique(x)`` without importing numpy.ma (~10 ms of a ``process`` run's start-up)."""
+    x = np.sort(x)
+    return x[np.concatenate(([True], x[1:] != x[:-1]))] if x.size else x
 
 
 def _run(est: AdaptiveTilt, ks: list[int], ts: list[float], xs: list[float], ys: list[float],

@@ -24,6 +24,7 @@ from tiltcan.estimation.batch.inputs import GYRO, PENDULUM
 
 _sin, _cos = math.sin, math.cos
 _NINF = -math.inf
+_INF = math.inf
 _NAN = math.nan
 
 
@@ -56,13 +57,17 @@ def run_fast(est: AdaptiveTilt, ks: list[int], ts: list[float], xs: list[float],
     each ``stops[i]`` samples; a gyro sample's gap flag by GyroChannel's rule (more than
     ``gap_s`` after the previous gyro sample, or the first). Needs :func:`applies`."""
     k, l, j = est.nmodel._klj
-    sf = est.still
+    sf, nm, eng = est.still, est.nmodel, est.engine
     tol, block, use_accel, ox, oy = sf._angle_tol, sf._block, sf._use_accel, sf._ox, sf._oy
     on_g, on_p = est.on_gyro, est.on_pendulum
     (gt, gv, acc, acc_dt, phi, init, nxt, b, theta, psi, p, u_prev, nt, started, trig,
      st, bg, bdt, bk, bkk, bn, still, turn, bias, blk_begin, bp, ba, ban) = _load(est)
     seen, cphi, sphi = trig
     still_angle = sf.angle
+    # what changes only where a sample is handed over: whether a gyro sample may take the usual
+    # case at all, the bias the model is driven with, and the block's start (inf: no still fusion yet)
+    ready = not (gt == _NINF or not started or l <= 0.0 or (init and st == _NINF))
+    b0, edge = (b, blk_begin) if init else (0.0, _INF)
     out = []
     i = 0
     for stop in stops:
@@ -70,12 +75,11 @@ def run_fast(est: AdaptiveTilt, ks: list[int], ts: list[float], xs: list[float],
             if kind == GYRO:
                 # AdaptiveTilt.on_gyro's usual case (gt is the previous gyro sample's time: -inf at first)
                 y = t - gt > gap_s
-                if not (y or gt == _NINF or not started or l <= 0.0
-                        or (init and (st == _NINF or t - blk_begin >= block))):
+                if ready and not y and t - edge < block:
                     dt = t - gt
                     acc1 = acc + 0.5 * (gv + x) * dt  # trapezoid
                     acc_dt1 = acc_dt + dt
-                    u = (x - (b if init else 0.0)) * DEG  # NonlinearPendulum.step
+                    u = (x - b0) * DEG  # NonlinearPendulum.step, rate - (bias if initialised else 0)
                     if phi is not seen:
                         ph = 0.0 if phi != phi else phi * DEG
                         cphi, sphi, seen = _cos(ph), _sin(ph), phi
@@ -108,6 +112,8 @@ def run_fast(est: AdaptiveTilt, ks: list[int], ts: list[float], xs: list[float],
                                  st, bg, bdt, bk, bkk, bn, still, turn, bias, blk_begin, bp, ba, ban) = _load(est)
                                 seen, cphi, sphi = trig
                                 still_angle = sf.angle
+                                ready = not (gt == _NINF or not started or l <= 0.0 or (init and st == _NINF))
+                                b0, edge = (b, blk_begin) if init else (0.0, _INF)
                                 continue
                         gt, gv, acc, acc_dt = t, x, acc1, acc_dt1
                         psi, p, u_prev, nt = psi1, p + 0.5 * h * (e1 + e2), u, t
@@ -123,9 +129,15 @@ def run_fast(est: AdaptiveTilt, ks: list[int], ts: list[float], xs: list[float],
                     bp[1] += x * x
                     bp[2] += 1
                     continue
-                _store(est, gt, gv, acc, acc_dt, phi, psi, p, u_prev, nt, (seen, cphi, sphi),
-                       st, bg, bdt, bk, bkk, bn, turn, ban)
+                # a filter update (or its start): on_pendulum reads the gyro integral, the last gyro
+                # sample and the swing, and changes the filter only (and the encoder's sums, in place)
+                est._gt, est._gv, est._acc, est._acc_dt, nm.psi = gt, gv, acc, acc_dt, psi
                 on_p(t, x)
+                phi = x
+                acc, acc_dt, init, nxt, b, theta = est._acc, est._acc_dt, est.initialised, est._next, eng.b, eng.theta
+                ready = not (gt == _NINF or not started or l <= 0.0 or (init and st == _NINF))
+                b0, edge = (b, blk_begin) if init else (0.0, _INF)
+                continue
             else:
                 if use_accel:  # StillFusion.on_accel
                     ax = x - ox
@@ -140,6 +152,8 @@ def run_fast(est: AdaptiveTilt, ks: list[int], ts: list[float], xs: list[float],
              st, bg, bdt, bk, bkk, bn, still, turn, bias, blk_begin, bp, ba, ban) = _load(est)
             seen, cphi, sphi = trig
             still_angle = sf.angle
+            ready = not (gt == _NINF or not started or l <= 0.0 or (init and st == _NINF))
+            b0, edge = (b, blk_begin) if init else (0.0, _INF)
         i = stop
         # AdaptiveTilt.angle: the still estimate while still (and estimable), else kf_angle
         if still and still_angle == still_angle:

@@ -18,7 +18,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from tiltcan.estimation.algorithms import DEG, RAD, accel_tilt
-from tiltcan.estimation.batch.adaptive import adaptive_angles
+from tiltcan.estimation.batch.adaptive import adaptive_angles, sorted_unique
 from tiltcan.estimation.batch.core import (
     Z_ALG3, Z_FIXED, Z_MODEL, Blocks, CoreSet, CoreTrace, blocks, run_core, schedule,
 )
@@ -339,7 +339,7 @@ class BatchBank:
         if s.output_filter.enabled:
             return self.run(s, ("adaptive",))["adaptive"][events] if events.size else np.zeros(0)
         used_at = np.concatenate(([-1], np.cumsum(self.used) - 1))[events + 1]  # last used sample
-        reads = np.unique(used_at[used_at >= 0])
+        reads = sorted_unique(used_at[used_at >= 0])
         values = adaptive_angles(s, *self._used_samples(), reads=reads)
         out = take(values, np.where(used_at >= 0, np.searchsorted(reads, used_at), -1))
         off = float(s.mount_offset)
