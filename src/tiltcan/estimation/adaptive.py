@@ -28,6 +28,8 @@ from tiltcan.estimation.settings import AccelSettings, AdaptiveSettings, Pendulu
 from tiltcan.estimation.stillness import StillFusion
 
 _NAN = math.nan
+_NINF = -math.inf
+_sin = math.sin
 
 
 class NonlinearPendulum:
@@ -48,34 +50,47 @@ class NonlinearPendulum:
     angle. Linearised it is :class:`PendulumModel`'s L psi_dd + K psi_d + psi = K theta_d + J theta_dd.
     """
 
-    __slots__ = ("_k", "_l", "_j", "psi", "_p", "_u", "_t", "started")
+    __slots__ = ("_k", "_l", "_j", "_klj", "psi", "_p", "_u", "_t", "started", "_trig")
 
     def __init__(self, pendulum: PendulumSettings) -> None:
         self.configure(pendulum)
         self.psi = self._p = self._u = self._t = 0.0
         self.started = False
+        # (the encoder angle object cos/sin were computed for, cos phi, sin phi)
+        self._trig: tuple[object, float, float] = (None, 1.0, 0.0)
 
     def configure(self, pendulum: PendulumSettings) -> None:
         self._k, self._l, self._j = pendulum.damping, pendulum.inertia, pendulum.lever
+        self._klj = (self._k, self._l, self._j)  # one load per step
 
     def _f(self, psi: float, p: float, u: float, cphi: float, sphi: float) -> tuple[float, float]:
+        """(psi_d, p_d) of the docstring's equations; :meth:`step` has it written out twice."""
         k, j = self._k, self._j
         psi_d = (p + j * u * cphi) / self._l
         return psi_d, -math.sin(psi) - k * (psi_d - u) - j * u * psi_d * sphi
 
     def step(self, t: float, rate_dps: float, phi_deg: float, restart: bool) -> None:
         u = rate_dps * DEG
-        ph = 0.0 if phi_deg != phi_deg else phi_deg * DEG
-        cphi, sphi = math.cos(ph), math.sin(ph)
-        if restart or not self.started or self._l <= 0.0:
-            self.psi = math.asin(max(-1.0, min(1.0, self._k * u)))  # steady state for this rate
-            self._p = -self._j * u * cphi
+        seen, cphi, sphi = self._trig
+        if phi_deg is not seen:  # a new encoder sample (the same object is the same value): its cos, sin
+            ph = 0.0 if phi_deg != phi_deg else phi_deg * DEG
+            cphi, sphi = math.cos(ph), math.sin(ph)
+            self._trig = (phi_deg, cphi, sphi)
+        k, l, j = self._klj
+        if restart or not self.started or l <= 0.0:
+            self.psi = math.asin(max(-1.0, min(1.0, k * u)))  # steady state for this rate
+            self._p = -j * u * cphi
             self._u, self._t, self.started = u, t, True
             return
         h = t - self._t
-        psi, p = self.psi, self._p
-        d1, e1 = self._f(psi, p, self._u, cphi, sphi)
-        d2, e2 = self._f(psi + h * d1, p + h * e1, u, cphi, sphi)
+        psi, p, u0 = self.psi, self._p, self._u
+        # Heun: _f at the start (rate u0) and at the Euler end point (rate u), written out
+        ju0, ju = j * u0, j * u  # (j * u) * x, as j * u * x evaluates
+        d1 = (p + ju0 * cphi) / l
+        e1 = -_sin(psi) - k * (d1 - u0) - ju0 * d1 * sphi
+        p1 = psi + h * d1
+        d2 = (p + h * e1 + ju * cphi) / l
+        e2 = -_sin(p1) - k * (d2 - u) - ju * d2 * sphi
         psi = psi + 0.5 * h * (d1 + d2)
         if not -3.0 < psi < 3.0:  # over the top (or a non-finite input): restart at the steady state
             self.started = False
@@ -99,6 +114,8 @@ class AdaptiveTilt:
         self.still = StillFusion(still or StillSettings(), accel or AccelSettings())
         self.pmodel = PendulumModel(pendulum)
         self.nmodel = NonlinearPendulum(pendulum)
+        # bound once: on_gyro calls them per gyro sample
+        self._still_gyro, self._nstep, self._pstep = self.still.on_gyro, self.nmodel.step, self.pmodel.step
         self._phi = _NAN
 
         self.initialised = False
@@ -135,14 +152,29 @@ class AdaptiveTilt:
         return min(max(self._gain * self._s, self._rmin), self._rmax)
 
     def on_gyro(self, t: float, rate: float, gap: bool) -> None:
-        self._kf_gyro(t, rate, gap)
-        if self._nonlinear:
-            self.nmodel.step(t, rate - self.bias_or_zero, self._phi, gap)
+        # the per-sample path written out (bias_or_zero, kf_angle and _kf_gyro's usual case
+        # inline): it runs at the gyro's rate, here and in the batch engine (estimation/batch/adaptive.py)
+        if gap or self._gt == _NINF:
+            self._kf_gyro(t, rate, gap)
         else:
-            self.pmodel.step(t, rate - self.bias_or_zero, gap)
-        if self._still_on and self.initialised:
-            if self.still.on_gyro(t, rate, self.engine.b, self.engine.P11, self.kf_angle, gap):
+            dt = t - self._gt
+            self._acc += 0.5 * (self._gv + rate) * dt  # trapezoid
+            self._acc_dt += dt
+            self._gt, self._gv = t, rate
+        e = self.engine
+        init = self.initialised
+        if self._nonlinear:
+            self._nstep(t, rate - (e.b if init else 0.0), self._phi, gap)
+        else:
+            self._pstep(t, rate - (e.b if init else 0.0), gap)
+        if self._still_on and init:
+            if self._still_gyro(t, rate, e.b, e.P11, e.theta + self._acc - e.b * self._acc_dt, gap):
                 self._reseed()
+
+    @property
+    def uses_accel(self) -> bool:
+        """False when :meth:`on_accel` does nothing (still fusion off, or no accelerometer calibration)."""
+        return self._still_on and self.still.uses_accel
 
     def on_accel(self, ax: float, ay: float) -> None:
         """An accelerometer sample, m/s^2 (the still fusion's; the filter does not measure it)."""
@@ -169,8 +201,16 @@ class AdaptiveTilt:
         self._phi = phi
         if self._still_on:
             self.still.on_pendulum(phi)
-        psi = self.nmodel.psi_deg if self._nonlinear else self.pmodel.psi_deg
-        if psi != psi:
+        if self._nonlinear:
+            nm = self.nmodel
+            if not nm.started:
+                return
+            psi = nm.psi * RAD  # psi_deg
+        else:
+            psi = self.pmodel.psi_deg
+            if psi != psi:
+                return
+        if self.initialised and t < self._next:  # between updates (on_measurement's usual exit)
             return
         self.on_measurement(t, phi + psi)
 
