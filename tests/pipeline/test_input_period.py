@@ -92,20 +92,20 @@ def test_a_burst_of_62_held_back_frames_at_any_alignment(offset):
 
 
 def test_a_sender_that_slows_down_is_followed_within_16_frames():
-    """500 -> 250 Hz: the period is the new 4 ms after 16 frames at the new rate, and the
+    """500 -> 250 Hz: from the 16th frame at the new rate the period is the new 4 ms, and the
     input is never missing on the way (each 4 ms gap is inside the old 6 ms deadline)."""
-    change = 1.0
-    sent = [i * P for i in range(500)] + [change + i * 2 * P for i in range(200)]
+    sent = [i * P for i in range(500)]
+    first = len(sent)  # the first frame 4 ms after the one before
+    sent += [sent[-1] + (i + 1) * 2 * P for i in range(200)]
     _, after = _fed(sent)
-    first = 500
-    for i in range(first + 16, len(sent)):
+    assert after[first + 14] < 2 * P * (1 - 1e-6)  # the 15th: not yet
+    for i in range(first + 15, len(sent)):
         assert after[i] == pytest.approx(2 * P, rel=1e-9), (i - first, after[i])
-    # never missing just before each frame arrives
-    state2 = InputState("gyro", InputSettings(), 0.1)
+    state = InputState("gyro", InputSettings(), 0.1)
     for i, t in enumerate(sent):
         if i > 16:
-            assert not state2.missing(t - 1e-6, 0.0), i
-        state2.accept(t)
+            assert not state.missing(t - 1e-6, 0.0), i  # just before each frame arrives
+        state.accept(t)
 
 
 def test_a_sender_that_speeds_up_is_followed_within_144_frames():
