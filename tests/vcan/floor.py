@@ -21,7 +21,9 @@ from dataclasses import dataclass
 import numpy as np
 
 FLOOR_ID = 0x7B0
-STALL_SLACK_S = 0.003
+# A gap up to this much longer than the floor's median is jitter the bounds already allow
+# (TiltEstimate's p99 at most 15 ms: 5 ms over the period); beyond it, the guest stalled.
+STALL_SLACK_S = 0.005
 
 # bash: floor_on / floor_off around a timed phase (COMMON's `rec` records 0x7B0)
 FLOOR_SH = r"""

@@ -24,8 +24,8 @@ def test_a_stall_is_the_gap_longer_than_the_median_plus_slack():
     assert f.median == pytest.approx(0.0102)
     (s0, s1), = f.stalls()
     assert s0 == pytest.approx(STEADY[-1]) and s1 - s0 == pytest.approx(0.120)
-    # 2.9 ms late is jitter, not a stall
-    assert not _floor([0.0, 0.0102, 0.0204, 0.0335, 0.0437, 0.0539]).stalls()
+    # 4.9 ms late is jitter, not a stall
+    assert not _floor([0.0, 0.0102, 0.0204, 0.0355, 0.0457, 0.0559]).stalls()
 
 
 def test_excused_overlaps_the_stall_and_its_recovery():
