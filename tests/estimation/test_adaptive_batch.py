@@ -98,7 +98,7 @@ def test_the_twin_reads_what_the_bank_reports(name: str) -> None:
     """BatchBank.adaptive_at at every event against EstimatorBank.estimates().adaptive, with a
     mounting offset: the bank's own acceptance and gap rule, not the test's."""
     s, (kind, t, a, b) = _case(name)
-    s = dataclasses.replace(s, mount_offset=0.25)
+    s = dataclasses.replace(s, mount_offset=0.25, primary="adaptive")  # the bank runs it as the primary only
     bank = EstimatorBank(s)
     want = np.empty(kind.size)
     for i, (k, tt, x, y) in enumerate(zip(kind.tolist(), t.tolist(), a.tolist(), b.tolist())):

@@ -176,19 +176,20 @@ def test_what_the_twins_do_not_model_runs_the_stream(overrides, tmp_path):
 
 
 def test_adaptive_still_fusion_runs_in_the_batch_engine_with_the_same_bytes(tmp_path):
-    """The default primary, adaptive, through a still hold with its still fusion on a calibrated
+    """The adaptive primary through a still hold with its still fusion on a calibrated
     accelerometer: the batch engine's own path (its twin runs the streaming estimator object),
     not a fallback to the stream; same bytes; and TiltAngle differs from the Kalman filter's."""
     from tiltcan.offline.engine import batch_models
 
     src = _write(list(iter_frames(simulate("static", seconds=10.0, seed=7))), tmp_path / "static.log")
-    over = {"estimation.accel.calibrated": True, "estimation.accel.offset_x": 0.03, "estimation.accel.offset_y": -0.02}
+    over = {"estimation.primary": "adaptive", "estimation.accel.calibrated": True,
+            "estimation.accel.offset_x": 0.03, "estimation.accel.offset_y": -0.02}
     assert load_settings(overrides=over).estimation.primary == "adaptive"
     assert batch_models(load_settings(overrides=over))
     stream, batch = _both(src, tmp_path, **over)
     assert stream == batch
     (tmp_path / "kalman").mkdir()
-    kalman, _ = _both(src, tmp_path / "kalman", **over, **{"estimation.primary": "kalman"})
+    kalman, _ = _both(src, tmp_path / "kalman", **{**over, "estimation.primary": "kalman"})
     assert kalman != batch
 
 
