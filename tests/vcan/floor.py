@@ -17,6 +17,7 @@ own is late outside the stalls, where the floor kept time.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -46,6 +47,7 @@ class Floor:
     def median(self) -> float:
         return float(np.median(np.diff(self.t))) if self.t.size > 2 else np.nan
 
+    @cached_property
     def stalls(self) -> list[tuple[float, float]]:
         """(last frame before, first frame after) of every gap the guest did not keep."""
         if self.t.size < 3:
@@ -54,35 +56,36 @@ class Floor:
         i = np.flatnonzero(d > self.median + STALL_SLACK_S)
         return [(float(self.t[k]), float(self.t[k + 1])) for k in i]
 
-    def excused(self, t0: float, t1: float, after: float = 0.0) -> bool:
-        """[t0, t1] overlaps a stall (or its ``after`` seconds of recovery), or lies outside
-        the floor's record: there the guest's own timing is unknown."""
-        if self.t.size < 3 or t0 < self.t[0] or t1 > self.t[-1]:
-            return True
-        return any(s0 < t1 and t0 < s1 + after for s0, s1 in self.stalls())
-
-    def mask(self, times, after: float = 0.0, before: float = 0.0) -> np.ndarray:
-        """Per time: True where it is judged (not within ``before`` of a stall's start to
-        ``after`` past its end, and inside the floor's record)."""
-        ts = np.asarray(times, dtype=float)
-        ok = (ts >= (self.t[0] if self.t.size else np.inf)) & (ts <= (self.t[-1] if self.t.size else -np.inf))
-        for s0, s1 in self.stalls():
-            ok &= ~((ts > s0 - before) & (ts < s1 + after))
+    def judged(self, t0, t1, after: float = 0.0) -> np.ndarray:
+        """Per interval [t0, t1] (arrays): True where it lies inside the floor's record and
+        overlaps no stall nor its ``after`` seconds of recovery (elsewhere the guest's own
+        timing is unknown). The one rule behind the three views below."""
+        a, b = np.asarray(t0, dtype=float), np.asarray(t1, dtype=float)
+        if self.t.size < 3:
+            return np.zeros(np.broadcast(a, b).shape, dtype=bool)
+        ok = (a >= self.t[0]) & (b <= self.t[-1])
+        for s0, s1 in self.stalls:
+            ok &= ~((a < s1 + after) & (b > s0))
         return ok
+
+    def excused(self, t0: float, t1: float, after: float = 0.0) -> bool:
+        """[t0, t1] is not judged (see :meth:`judged`)."""
+        return not bool(self.judged(t0, t1, after))
+
+    def mask(self, times, after: float = 0.0) -> np.ndarray:
+        """Per time: True where it is judged."""
+        ts = np.asarray(times, dtype=float)
+        return self.judged(ts, ts, after)
 
     def periods_mask(self, times, after: float = 0.0) -> np.ndarray:
         """Per period between consecutive ``times``: True where it is judged."""
         ts = np.asarray(times, dtype=float)
-        a, b = ts[:-1], ts[1:]
-        ok = (a >= (self.t[0] if self.t.size else np.inf)) & (b <= (self.t[-1] if self.t.size else -np.inf))
-        for s0, s1 in self.stalls():
-            ok &= ~((a < s1 + after) & (b > s0))
-        return ok
+        return self.judged(ts[:-1], ts[1:], after)
 
     def stalled_s(self, t0: float, t1: float, after: float = 0.0) -> float:
         """Seconds of [t0, t1] within a stall (plus ``after``) or outside the record."""
         lo, hi = max(t0, self.t[0]) if self.t.size else t1, min(t1, self.t[-1]) if self.t.size else t1
-        spans = [(max(lo, s0), min(hi, s1 + after)) for s0, s1 in self.stalls()]
+        spans = [(max(lo, s0), min(hi, s1 + after)) for s0, s1 in self.stalls]
         merged: list[list[float]] = []
         for a, b in sorted(s for s in spans if s[1] > s[0]):
             if merged and a <= merged[-1][1]:
@@ -92,7 +95,7 @@ class Floor:
         return (t1 - t0) - max(0.0, hi - lo) + sum(b - a for a, b in merged)
 
     def describe(self, t0: float = -np.inf, t1: float = np.inf) -> str:
-        st = [(a, b) for a, b in self.stalls() if t0 <= a <= t1]
+        st = [(a, b) for a, b in self.stalls if t0 <= a <= t1]
         if self.t.size < 3:
             return "floor: no record"
         d = np.diff(self.t)

@@ -22,15 +22,15 @@ TIMES = STEADY + list(np.arange(STEADY[-1] + 0.120, 1.0, 0.0102))
 def test_a_stall_is_the_gap_longer_than_the_median_plus_slack():
     f = _floor(TIMES)
     assert f.median == pytest.approx(0.0102)
-    (s0, s1), = f.stalls()
+    (s0, s1), = f.stalls
     assert s0 == pytest.approx(STEADY[-1]) and s1 - s0 == pytest.approx(0.120)
     # 4.9 ms late is jitter, not a stall
-    assert not _floor([0.0, 0.0102, 0.0204, 0.0355, 0.0457, 0.0559]).stalls()
+    assert not _floor([0.0, 0.0102, 0.0204, 0.0355, 0.0457, 0.0559]).stalls
 
 
 def test_excused_overlaps_the_stall_and_its_recovery():
     f = _floor(TIMES)
-    s0, s1 = f.stalls()[0]
+    s0, s1 = f.stalls[0]
     assert f.excused(s0 + 0.01, s0 + 0.02)
     assert not f.excused(s0 - 0.05, s0 - 0.01)
     assert not f.excused(s1 + 0.02, s1 + 0.03)
@@ -40,7 +40,7 @@ def test_excused_overlaps_the_stall_and_its_recovery():
 
 def test_masks_and_stalled_time():
     f = _floor(TIMES)
-    s0, s1 = f.stalls()[0]
+    s0, s1 = f.stalls[0]
     ts = np.array([0.1, s0 + 0.05, s1 + 0.01, 0.9])
     assert f.mask(ts, after=0.02).tolist() == [True, False, False, True]
     assert f.periods_mask(ts).tolist() == [False, False, True]
