@@ -5,7 +5,13 @@ COMMON = r"""
 # down). In the guest into its tmpfs: a hostfs write stalls the whole (single-threaded) UML
 # kernel, and with it the daemon's output; rec_stop copies the recording to $JOB.
 if [ "$GUEST" = uml ]; then RECDIR="/tmp/$(basename "$JOB")"; mkdir -p "$RECDIR"; else RECDIR="$JOB"; fi
-rec() { candump -L "$CAN,7A0~7FE" >> "$RECDIR/rec.log" 2>> "$JOB/candump.err" & REC=$!; wait_socket $REC; }
+# The recorder at SCHED_FIFO 5 (below the daemon's 10, above the sensors' canplayer) with
+# an 8 MB receive buffer: at normal priority with the default 208 KB it lost 1,215-1,498
+# of 12,000 replayed frames per 8 s run (by their counters) while the host stalled the
+# guest, and none like this (tests/vcan/test_live_load.py needs the bus as it was).
+REC_PRIO=$(chrt -f 5 true 2>/dev/null && echo "chrt -f 5" || true)
+REC_BUF="-r 8388608"
+rec() { $REC_PRIO candump $REC_BUF -L "$CAN,7A0~7FE" >> "$RECDIR/rec.log" 2>> "$JOB/candump.err" & REC=$!; wait_socket $REC; }
 rec_stop() {
   kill $REC 2>/dev/null || true; wait $REC 2>/dev/null || true
   [ "$RECDIR" = "$JOB" ] || cp "$RECDIR/rec.log" "$JOB/rec.log"
