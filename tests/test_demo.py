@@ -35,7 +35,9 @@ def test_live_demo_runs_the_daemon_and_monitor_headless_and_leaves_everything(tm
     for name in ("sim.log", "sim.log.truth.npz", "bus.log", "tiltcan.log", "daemon.log", "evaluation.txt",
                  "evaluation.json", "commands.txt", "demo.png", "figures/errors.png",
                  "figures/estimator-TiltAngle.png"):
-        assert (out / name).stat().st_size > 0, name
+        # what the run showed, evaluated and logged, should a file be missing (a CI run on
+        # 2026-12-16 had no estimator-TiltAngle.png, once in many: a TiltAngle with no value?)
+        assert (out / name).is_file() and (out / name).stat().st_size > 0, (name, _tails(out, shown))
     commands = (out / "commands.txt").read_text()
     assert "canplayer -I" in commands and "-m cantools decode" in commands
     # the live outputs, scored independently of the demo's own table, beat the raw pendulum
@@ -48,3 +50,9 @@ def test_live_demo_runs_the_daemon_and_monitor_headless_and_leaves_everything(tm
     ids = {m.arbitration_id for m in read_frames(out / "bus.log")}
     assert {0x100, 0x101, 0x102, 0x200, 0x220} <= ids
     assert min(m.timestamp for m in read_frames(out / "tiltcan.log")) >= 0.0
+
+
+def _tails(out, shown: str) -> str:
+    def tail(path, n: int = 1500) -> str:
+        return path.read_text(errors="replace")[-n:] if path.is_file() else f"({path.name}: none)"
+    return f"--- shown\n{shown[-2500:]}\n--- evaluation.txt\n{tail(out / 'evaluation.txt')}\n--- daemon.log\n{tail(out / 'daemon.log')}"
