@@ -17,6 +17,7 @@ import statistics
 import subprocess
 import sys
 from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path
 
 import numpy as np
@@ -57,14 +58,18 @@ class LoadRun:
     def floor(self, start: str, end: str) -> Floor:
         return Floor.from_frames(self.rec, self.ev[start], self.ev[end])
 
-    def sensor_times(self) -> dict[int, list[float]]:
+    @cached_property
+    def sensors(self) -> dict[int, list[float]]:
+        """Each sensor's frame times on the bus."""
         return {cid: [f.t for f in self.rec if f.can_id == cid] for cid in SENSORS}
 
-    def processed(self, folder: Path) -> tuple[np.ndarray, np.ndarray]:
+    @cached_property
+    def processed(self) -> tuple[np.ndarray, np.ndarray]:
         """`tiltcan process` on the sensor frames as recorded on the bus, from the daemon's
         start (the estimators carry their state from phase to phase): (time, TiltAngle)
-        of its OK TiltEstimate outputs."""
+        of its OK TiltEstimate outputs. Run once per run, beside its job's files."""
         db = fr.database()
+        folder = self.job.dir / "processed"
         folder.mkdir(parents=True, exist_ok=True)
         log, out = folder / "bus.log", folder / "processed.log"
         fr.write_log(log, [f for f in self.rec if f.can_id in SENSORS])
@@ -126,13 +131,20 @@ def on_time(gaps: np.ndarray, keep: np.ndarray, floor: Floor, med_tol_s: float =
       19.1-21.0 ms). On a quiet host the floor's excess is 0.3-0.6 ms: both say ~15 ms.
 
     The old loop, which fell behind on its own, nearly stopped: its p99 was hundreds of ms."""
-    median = float(np.median(gaps))
-    if abs(median - 0.010) > med_tol_s:
+    if abs(float(np.median(gaps)) - 0.010) > med_tol_s:
         return False
     if keep.sum() >= 0.5 * len(gaps) and float(np.percentile(gaps[keep], 99)) <= p99_s:
         return True
+    return within_floor_jitter(gaps, floor, 0.005)
+
+
+def within_floor_jitter(gaps: np.ndarray, floor: Floor, slack_s: float) -> bool:
+    """The p99 of the periods ``gaps`` exceeds their median by no more than the floor's own
+    p99 exceeds its median, plus ``slack_s``: a bound against the guest's jitter over the
+    same phase, stalls of every length included."""
     fd = np.diff(floor.t)
-    return float(np.percentile(gaps, 99)) - median <= float(np.percentile(fd, 99) - np.median(fd)) + 0.005
+    excess = float(np.percentile(gaps, 99) - np.median(gaps))
+    return fd.size > 0 and excess <= float(np.percentile(fd, 99) - np.median(fd)) + slack_s
 
 
 @dataclass
@@ -146,7 +158,7 @@ class FloodVerdict:
     report: str
 
 
-def flood_verdict(run: LoadRun, k: int, ref: tuple[np.ndarray, np.ndarray]) -> FloodVerdict:
+def flood_verdict(run: LoadRun, k: int) -> FloodVerdict:
     ev = run.ev
     if f"alive_after_flood{k}" not in ev:
         return FloodVerdict(True, ["daemon died"], [], f"flood {k}: the daemon died")
@@ -166,10 +178,10 @@ def flood_verdict(run: LoadRun, k: int, ref: tuple[np.ndarray, np.ndarray]) -> F
     # where the floor is not.
     if not on_time(gaps, keep, floor, med_tol_s=0.0005):
         best.append(f"median {np.median(gaps) * 1e3:.2f} ms, p99 {p99 * 1e3:.2f} ms, judged {keep.sum()} of {len(gaps)}")
-    sensors = run.sensor_times()
+    sensors = run.sensors
     est = run.decoded(EST, t0, end)
     diag = run.decoded(DIAG_C, ev[f"sensors{k}"], end)
-    shedding = [t for t, v in diag if v["DiagShedding"] == 1 and t0 <= t <= t1]
+    shedding = run.shedding_frames(k)
     diag_t = [t for t, _ in diag]
     shed_total = [v["DiagFramesShed"] for _, v in diag]
     hold = SHED_HOLD_S - TICK_WINDOW_S  # the daemon's hold, less the send-after-compute allowance
@@ -193,7 +205,7 @@ def flood_verdict(run: LoadRun, k: int, ref: tuple[np.ndarray, np.ndarray]) -> F
     after = [(t, v) for t, v in est if t > t1]
     ok_at = next((t for t, v in after if v["TiltStatus"] == 0), math.inf)
     shed = [v["DiagFramesShed"] for t, v in diag]
-    overloaded = len(shedding) >= OVERLOADED_DIAG_FRAMES
+    overloaded = shedding >= OVERLOADED_DIAG_FRAMES
     if 0 in {s for _, s in during_all}:
         always.append("OK while shedding")
     if overloaded:
@@ -209,12 +221,12 @@ def flood_verdict(run: LoadRun, k: int, ref: tuple[np.ndarray, np.ndarray]) -> F
     # of `tiltcan process` on the sensor frames as they were on the bus, from the start (the
     # reference saw every frame the loop shed; the Kalman is still settling from the 20 deg
     # the sigmoid replays ended at, towards the static 5 deg)
-    ref_t, ref_v = ref
+    ref_t, ref_v = run.processed
     tail = [(t, v["TiltAngle"]) for t, v in after if v["TiltStatus"] == 0 and max(ok_at, end - 0.7) <= t <= end - 0.05]
     diff = [abs(a - float(np.interp(t, ref_t, ref_v))) for t, a in tail]
     if len(diff) < 20 or statistics.median(diff) > 0.1:
         best.append(f"after the flood: live - process |diff| {diff[:5]} over {len(diff)} OK outputs")
-    report = (f"flood {k}: {len(shedding)} TiltDiagC frames shedding; TiltEstimate p99 {p99 * 1e3:.2f} ms over "
+    report = (f"flood {k}: {shedding} TiltDiagC frames shedding; TiltEstimate p99 {p99 * 1e3:.2f} ms over "
               f"{keep.sum()} judged of {len(gaps)} periods ({floor.describe(t0, t1)}); statuses during "
               f"{[(s, sum(1 for _, x in during if x == s)) for s in sorted({x for _, x in during})]}, "
               f"{len(fresh)} ticks with every sensor on the bus, {sum(1 for s in fresh if s == 1)} DEGRADED; "

@@ -18,7 +18,7 @@ import pytest
 
 from . import frames as fr
 from .floor import FLOOR_SH, Floor
-from .load_verdicts import TICK_WINDOW_S
+from .load_verdicts import TICK_WINDOW_S, within_floor_jitter
 from .scripts import COMMON
 
 # the module's guest boots in the first test: allow for it
@@ -169,11 +169,10 @@ def test_estimate_period_p99_within_ten_percent(replay, can_env):
     p99 = float(np.percentile(gaps[judged], 99)) if judged.any() else math.inf
     if judged.mean() >= 0.5 and abs(p99 - 0.010) <= limit * 0.010:
         return
-    fd = np.diff(floor.t[(floor.t >= ev["play"]) & (floor.t <= ev["played"])])
-    excess, floor_excess = np.percentile(gaps, 99) - np.median(gaps), np.percentile(fd, 99) - np.median(fd)
-    assert excess <= floor_excess + limit * 0.010, (
-        f"p99 {p99 * 1000:.2f} ms over {judged.sum()} of {len(gaps)} judged periods; over all, p99 - median "
-        f"{excess * 1e3:.2f} ms against the floor's {floor_excess * 1e3:.2f} ms; {floor.describe()}")
+    replay_floor = Floor.from_frames(rec, ev["play"], ev["played"])
+    assert within_floor_jitter(gaps, replay_floor, limit * 0.010), (
+        f"p99 {p99 * 1000:.2f} ms over {judged.sum()} of {len(gaps)} judged periods; over all, p99 "
+        f"{np.percentile(gaps, 99) * 1e3:.2f} ms, median {np.median(gaps) * 1e3:.2f} ms; {replay_floor.describe()}")
 
 
 def test_e2e_valid_on_every_output_frame(replay):

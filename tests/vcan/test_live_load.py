@@ -214,7 +214,7 @@ def test_no_sna_tilt_angle_while_every_sensor_streams(load_runs):
     report = []
     for label, run, r in _replays(load_runs):
         floor = _replay_floor(run, r)
-        sensors = run.sensor_times()
+        sensors = run.sensors
         est = run.decoded(EST, run.ev[f"play{r}"] + 0.5, run.ev[f"played{r}"] - 0.05)
         streaming = [(t, v) for t, v in est if sensors_fresh(t, sensors) and not floor.excused(t - TICK_WINDOW_S, t)]
         # SNA is raw -2^23, i.e. -8388.608 deg; DEGRADED still carries a value, INVALID/INIT none
@@ -229,7 +229,7 @@ def test_no_sna_tilt_angle_while_every_sensor_streams(load_runs):
     assert any(b <= 0.005 * n for b, n in judged), report
 
 
-def test_live_tilt_matches_tiltcan_process(load_runs, tmp_path):
+def test_live_tilt_matches_tiltcan_process(load_runs):
     """Live TiltAngle within 0.05 deg RMS of `tiltcan process` on the same log: the log of the
     sensor frames as they were on the bus (candump's recording, kernel timestamps), i.e.
     what the daemon received. (The replayed file's own timestamps are not that log when the
@@ -241,7 +241,7 @@ def test_live_tilt_matches_tiltcan_process(load_runs, tmp_path):
     (load_verdicts.TICK_WINDOW_S); in the best replay (BEST_OF), over at least 20 outputs."""
     results = []
     for a, run in enumerate(load_runs, 1):
-        ref_t, ref_v = run.processed(tmp_path / f"attempt{a}")
+        ref_t, ref_v = run.processed
         for r in range(1, RUNS + 1):
             t0, t1 = run.ev[f"play{r}"], run.ev[f"played{r}"]
             inputs = [f for f in run.rec if f.can_id in SENSORS and t0 <= f.t <= t1]
@@ -312,7 +312,7 @@ def test_at_most_1_2_system_calls_per_input_frame(load_runs):
         assert per_frame <= 1.2, text
 
 
-def test_overload_keeps_the_cycle_degrades_and_recovers(load_runs, tmp_path):
+def test_overload_keeps_the_cycle_degrades_and_recovers(load_runs):
     """A 3 s flood on an input ID, twice per attempt. In every flood: TiltStatus never OK
     while the loop sheds, the daemon lives on, and where the flood overloaded the loop
     (DiagShedding in at least 10 TiltDiagC frames of it) the shed frames are counted; at
@@ -322,10 +322,7 @@ def test_overload_keeps_the_cycle_degrades_and_recovers(load_runs, tmp_path):
     its period (p99 at most 15 ms), TiltStatus DEGRADED whenever the sensors were on the bus
     (INVALID is the honest answer when the one-CPU guest delayed the sensors' own frames past
     their deadline), OK within 1 s after the flood with the estimate back on the 5 deg tilt."""
-    verdicts = []
-    for a, run in enumerate(load_runs, 1):
-        ref = run.processed(tmp_path / f"attempt{a}")
-        verdicts += [flood_verdict(run, k, ref) for k in range(1, FLOODS + 1)]
+    verdicts = [flood_verdict(run, k) for run in load_runs for k in range(1, FLOODS + 1)]
     print("\n".join(v.report for v in verdicts))
     for v in verdicts:
         assert not v.always, (v.always, v.report)
