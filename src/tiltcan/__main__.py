@@ -1,5 +1,3 @@
-import sys
+from tiltcan.cli import console_main
 
-from tiltcan.cli import main
-
-sys.exit(main())
+console_main()

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import gc
 import importlib
 import sys
 from typing import Sequence
@@ -56,3 +57,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 130
     except BrokenPipeError:
         return EXIT_FAILURE
+
+
+def console_main() -> None:
+    """The ``tiltcan`` script and ``python -m tiltcan``: :func:`main` as a whole process.
+
+    What is alive when the command is done lives until exit: frozen, the interpreter's
+    final collection does not walk it (~10 ms of a 0.25 s ``tiltcan process``); the
+    command's files are closed by then."""
+    code = main()
+    gc.freeze()
+    sys.exit(code)

@@ -9,6 +9,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from tiltcan.errors import LogFormatError
+from tiltcan.offline.candump_text import candump_text
 from tiltcan.logs.suffixes import WRITE_SUFFIXES, checked_suffix
 
 if TYPE_CHECKING:
@@ -46,14 +47,9 @@ class OutputWriter:
         if isinstance(name, int) or (isinstance(name, str) and name.isdigit()):
             name = f"can{name}"
         t = np.maximum.accumulate(out.t) if out.t.size else out.t
-        hexes = out.data.tobytes().hex().upper()
-        lines = [
-            f"({ts:f}) {name} {fid:03X}#{hexes[16 * i:16 * i + 16]} R\n"
-            for i, (ts, fid) in enumerate(zip(t.tolist(), out.fid.tolist()))
-        ]
+        text = candump_text(t, out.fid, out.data, name)
         try:
-            with open(self.path, "w") as fh:
-                fh.write("".join(lines))
+            self.path.write_bytes(text)
         except OSError as exc:
             raise LogFormatError(f"output log {self.path}: cannot write: {exc.strerror or exc}") from exc
 

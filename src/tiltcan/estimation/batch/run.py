@@ -11,13 +11,14 @@ parameter sets at once with :meth:`BatchBank.run_many`.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any, Callable, Iterable, Sequence
 
 import numpy as np
 from numpy.typing import NDArray
 
-from tiltcan.estimation.algorithms import DEG, RAD, accel_tilt
+from tiltcan.estimation.algorithms import DEG, RAD
 from tiltcan.estimation.batch.adaptive import adaptive_angles, sorted_unique
 from tiltcan.estimation.batch.core import (
     Z_ALG3, Z_FIXED, Z_MODEL, Blocks, CoreSet, CoreTrace, blocks, run_core, schedule,
@@ -35,8 +36,8 @@ def accel_tilts(ax: NDArray[np.float64], ay: NDArray[np.float64]) -> NDArray[np.
     numpy's arctan2 differs from it in the last bit on some inputs; with the very same
     function the accelerometer tilt is bit-identical to the stream's, so the batch engine
     never has to fall back to the stream for a value of it near a rounding boundary
-    (~0.1 us per sample)."""
-    return np.fromiter(map(accel_tilt, ax.tolist(), ay.tolist()), dtype=np.float64, count=ax.size)
+    (~0.08 us per sample: ``accel_tilt`` is libm's atan2 times RAD, the product done here)."""
+    return np.fromiter(map(math.atan2, ax.tolist(), ay.tolist()), dtype=np.float64, count=ax.size) * RAD
 
 
 Array = NDArray[np.float64]
