@@ -25,6 +25,7 @@ update schedule only): steps 1 and 3 take them on a leading axis, step 2 runs pe
 from __future__ import annotations
 
 import math
+from bisect import bisect_left
 from dataclasses import dataclass
 
 import numpy as np
@@ -39,27 +40,41 @@ Z_FIXED, Z_MODEL, Z_ALG3 = 0, 1, 2  # how a measurement's z is formed in the loo
 BLOCK = 32  # longest block, gyro samples
 
 
-def schedule(meas_t: list[float], update_hz: float) -> list[int]:
+def schedule(meas_t: list[float], update_hz: float, sorted_times: bool = False) -> NDArray[np.int64]:
     """Role of each valid measurement (finite z, after the first gyro sample in feed order):
     1 initialises the filter, 2 is an update, 0 is skipped by the rate cap.
 
     Mirrors ``TiltKalman.on_measurement``: the first initialises, then at most
     ``update_hz`` updates per second on the measurements' own timestamps.
+    ``sorted_times``: the caller knows ``meas_t`` never decreases; then the skipped ones
+    are jumped over by bisection (the same ``t < next`` comparisons decide: the same roles).
     """
+    n = len(meas_t)
     period = 1.0 / update_hz if update_hz > 0.0 else 0.0
-    role = [0] * len(meas_t)
-    if not meas_t:
+    role = np.zeros(n, dtype=np.int64)
+    if not n:
         return role
-    role[0] = 1
     if not period:
-        return [1] + [2] * (len(meas_t) - 1)
+        role[:] = 2
+        role[0] = 1
+        return role
     nxt = meas_t[0] + period
-    for i in range(1, len(meas_t)):
-        t = meas_t[i]
-        if t < nxt:
-            continue
-        nxt = max(nxt + period, t)
-        role[i] = 2
+    taken = []
+    if sorted_times:  # the next update is the first measurement at or after nxt
+        i = bisect_left(meas_t, nxt, 1)
+        while i < n:
+            nxt = max(nxt + period, meas_t[i])
+            taken.append(i)
+            i = bisect_left(meas_t, nxt, i + 1)
+    else:
+        for i in range(1, n):
+            t = meas_t[i]
+            if t < nxt:
+                continue
+            nxt = max(nxt + period, t)
+            taken.append(i)
+    role[taken] = 2
+    role[0] = 1
     return role
 
 

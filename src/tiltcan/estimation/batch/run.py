@@ -170,7 +170,9 @@ class BatchBank:
             if np.array_equal(hit.valid, valid):
                 return hit
         vm = np.flatnonzero(valid)
-        role = np.asarray(schedule(meas_t[vm].tolist(), s.kalman.update_hz), dtype=np.int64)
+        vt = meas_t[vm]
+        in_order = bool((vt[1:] >= vt[:-1]).all())  # nan compares False: then the plain loop
+        role = schedule(vt.tolist(), s.kalman.update_hz, in_order)
         taken = vm[role > 0]
         events = meas_event[taken]
         blk = blocks(self.g_t, self.g_r, f.gyro_gap, self.g_at[events])
