@@ -82,22 +82,27 @@ def _one_input(fa: FrameArrays, idx: np.ndarray, name: str, plan: "BatchPlan",
     state = plan.inputs[name]
     length = message.length
     # the frame's shape (Codec.decode's order: kind, then DLC)
+    # (each mask that selects nothing leaves the arrays as they are: no copies in the usual case)
     remote = fa.rtr[idx]
-    _reject(ev, reasons, "invalid_frames", idx[remote], f"{name}: remote frame")
-    idx = idx[~remote]
-    wrong = fa.nbytes[idx] != length
-    for nb in sorted(set(fa.nbytes[idx][wrong].tolist())):  # not np.unique: it imports numpy.ma (~13 ms)
-        _reject(ev, reasons, "invalid_frames", idx[wrong & (fa.nbytes[idx] == nb)],
-                f"{name}: DLC {int(nb)}, {message.name} has {length}")
-    idx = idx[~wrong]
+    if remote.any():
+        _reject(ev, reasons, "invalid_frames", idx[remote], f"{name}: remote frame")
+        idx = idx[~remote]
+    nbytes = fa.nbytes[idx]
+    wrong = nbytes != length
+    if wrong.any():
+        for nb in sorted(set(nbytes[wrong].tolist())):  # not np.unique: it imports numpy.ma (~13 ms)
+            _reject(ev, reasons, "invalid_frames", idx[wrong & (nbytes == nb)],
+                    f"{name}: DLC {int(nb)}, {message.name} has {length}")
+        idx = idx[~wrong]
     data = fa.data[idx]
     crc_name, _counter_name = message.e2e_names()
     protected = crc_name is not None
     e2e_on = state.settings.e2e
     if protected and e2e_on:
         bad = crc8(message.frame_id, data) != data[:, 0]
-        _reject(ev, reasons, "e2e_errors", idx[bad], f"{name}: bad CRC")
-        idx, data = idx[~bad], data[~bad]
+        if bad.any():
+            _reject(ev, reasons, "e2e_errors", idx[bad], f"{name}: bad CRC")
+            idx, data = idx[~bad], data[~bad]
     # values: SNA, then range, signal by signal (the first failure names the frame)
     words = MessageLayout.words(data)
     values = {}
@@ -107,18 +112,24 @@ def _one_input(fa: FrameArrays, idx: np.ndarray, name: str, plan: "BatchPlan",
         values[lim.name] = v
         is_sna = (v == lim.sna) if lim.sna is not None else np.zeros(v.shape, dtype=bool)
         out = ~is_sna & ~((lim.minimum <= v) & (v <= lim.maximum))
+        if not (is_sna.any() or out.any()):
+            continue
         _reject(ev, reasons, "invalid_frames", idx[ok & is_sna], f"{name}: {lim.name} is SNA")
         # the kind of fault without its value, as the streaming pipeline counts it
         _reject(ev, reasons, "invalid_frames", idx[ok & out],
                 f"{name}: {lim.name} outside [{lim.minimum:g}, {lim.maximum:g}]")
         ok &= ~is_sna & ~out
-    idx = idx[ok]
-    values = {k: v[ok] for k, v in values.items()}
-    counters = (data[ok, 1] & 0x0F).astype(np.int64) if protected else None
-    keep = _sequential(fa.t[idx], counters if e2e_on else None, idx, name, state, ev, reasons)
-    index = idx[keep[0]]
-    ev["inputs_used"][index] = 1
-    return InputStream(name, index, fa.t[index], keep[1], {k: v[keep[0]] for k, v in values.items()})
+    if not ok.all():
+        idx, data = idx[ok], data[ok]
+        values = {k: v[ok] for k, v in values.items()}
+    counters = (data[:, 1] & 0x0F).astype(np.int64) if protected else None
+    t = fa.t[idx]
+    accepted, period = _sequential(t, counters if e2e_on else None, idx, name, state, ev, reasons)
+    if not accepted.all():
+        idx, t = idx[accepted], t[accepted]
+        values = {k: v[accepted] for k, v in values.items()}
+    ev["inputs_used"][idx] = 1
+    return InputStream(name, idx, t, period, values)
 
 
 def _reject(ev: dict[str, np.ndarray], reasons: dict[str, int], counter: str, where: np.ndarray, reason: str) -> None:

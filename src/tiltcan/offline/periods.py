@@ -36,9 +36,8 @@ def span_periods(t: np.ndarray) -> Periods:
     first = np.maximum.accumulate(np.where(breaks, j, 0))   # the span's first possible frame
     anchor = np.maximum(j - SPAN_FRAMES, first)
     count = j - anchor
-    has = count > 0
-    span = np.full(n, -np.inf)
-    span[has] = (t[has] - t[anchor[has]]) / count[has]
+    with np.errstate(invalid="ignore", divide="ignore"):  # count 0: 0 / 0, replaced
+        span = np.where(count > 0, (t - t[anchor]) / count, -np.inf)  # the same division per frame
     blocks = -(-n // HOLD_FRAMES)
     padded = np.full(blocks * HOLD_FRAMES, -np.inf)
     padded[:n] = span

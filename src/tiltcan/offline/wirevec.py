@@ -31,10 +31,42 @@ def _crc_table() -> np.ndarray:
 _CRC = _crc_table()
 
 
+_WORDS: list[np.ndarray] = []
+
+
+def _word_tables() -> np.ndarray:
+    """[4, 65536]: what each little-endian 16-bit word of an 8-byte payload adds to the CRC.
+
+    The table step is linear over GF(2) (``_CRC[x ^ y] == _CRC[x] ^ _CRC[y]``), so the CRC
+    of bytes 1..7 is the XOR of each byte's part: byte k alone, then 7 - k zero bytes
+    (``_CRC`` applied 8 - k times), and of the data ID's part (zero bytes after it)."""
+    if not _WORDS:
+        part = {}
+        x = np.arange(256, dtype=np.uint8)
+        for k in range(7, 0, -1):
+            x = _CRC[x]
+            part[k] = x
+        w = np.arange(1 << 16)
+        lo, hi = w & 0xFF, w >> 8
+        _WORDS.append(np.stack([part[1][hi]] + [part[2 * j][lo] ^ part[2 * j + 1][hi] for j in (1, 2, 3)]))
+    return _WORDS[0]
+
+
 def crc8(frame_id: int, data: np.ndarray) -> np.ndarray:
     """Profile 1 CRC (data-ID mode BOTH, start 0, no final XOR) of each row's bytes from 1 on."""
-    crc = np.full(data.shape[0], _CRC[frame_id & 0xFF], dtype=np.uint8)
-    crc = _CRC[crc ^ np.uint8((frame_id >> 8) & 0xFF)]
+    head = _CRC[_CRC[frame_id & 0xFF] ^ ((frame_id >> 8) & 0xFF)]
+    if data.shape[1] == 8 and data.shape[0] >= 64:  # four lookups a row in the words' tables
+        for _ in range(7):
+            head = _CRC[head]  # the data ID's part: seven zero bytes after it
+        u = _word_tables()
+        w = np.ascontiguousarray(data).view("<u2")
+        crc = u[0][w[:, 0]]
+        crc ^= u[1][w[:, 1]]
+        crc ^= u[2][w[:, 2]]
+        crc ^= u[3][w[:, 3]]
+        crc ^= head
+        return crc
+    crc = np.full(data.shape[0], head, dtype=np.uint8)
     for col in range(1, data.shape[1]):
         crc = _CRC[crc ^ data[:, col]]
     return crc
