@@ -56,7 +56,7 @@ def line_bounds(buf: np.ndarray, n_total: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 def digits_to_time(digits: np.ndarray, decimals: int | np.ndarray) -> np.ndarray:
-    """Rows of decimal digits (int64, at most 15 columns) as the doubles float() gives.
+    """Rows of decimal digits (integers, at most 15 columns) as the doubles float() gives.
 
     The digits form an integer N < 2**53 and N / 10**k is one correctly rounded division
     (10**k is exact for k <= 22): the double nearest the decimal text."""
@@ -143,10 +143,15 @@ def _fixed_run(raw: bytes, buf: np.ndarray, start: int, rows: int, width: int) -
         ok &= m[:, dot] == 46
     if flag:
         ok &= (m[:, -3] == 32) & _FLAGS[m[:, -2]]
-    digits = m[:, ts_cols].astype(np.int64) - 48
+    digits = m[:, ts_cols] - 48  # uint8: anything but a digit wraps above 9
     ids = HEX[m[:, s2 + 1:hash_]]
     pairs = _pair_table()[np.ascontiguousarray(m[:, hash_ + 1:hash_ + 1 + hex_width]).view("<u2")]
-    for bad_cells in (digits.view(np.uint64) > 9, ~_CHANNEL_OK[m[:, s1 + 1:s2]], ids < 0, pairs < 0):
+    chan = m[:, s1 + 1:s2]
+    if (chan == chan[0]).all():  # one channel name in the run (the usual case): judge it once
+        bad_chan = np.broadcast_to(~_CHANNEL_OK[chan[0]], chan.shape)
+    else:
+        bad_chan = ~_CHANNEL_OK[chan]
+    for bad_cells in (digits > 9, bad_chan, ids < 0, pairs < 0):
         if bad_cells.any():  # rare: one pass over the cells decides most runs
             ok &= ~bad_cells.any(axis=1)
     if not ok.all():
@@ -159,8 +164,7 @@ def _fixed_run(raw: bytes, buf: np.ndarray, start: int, rows: int, width: int) -
     n = keep.size
     payload = np.zeros((n, 8), dtype=np.uint8)
     payload[:, :hex_width // 2] = pairs
-    ids = ids.astype(np.int64)
-    fid = (ids[:, 0] << 8) | (ids[:, 1] << 4) | ids[:, 2]
+    fid = ((ids[:, 0] << 8) | (ids[:, 1] << 4) | ids[:, 2]).astype(np.int64)  # 3 hex digits fit int16
     zeros = np.zeros(n, dtype=bool)
     row0 = start + int(keep[0]) * width
     frames = FrameArrays(digits_to_time(digits, close - dot - 1 if dot > 0 else 0), fid, zeros, zeros.copy(),
@@ -196,14 +200,16 @@ def parse_candump(raw: bytes) -> FrameArrays | None:
     n_total = len(raw)
     if n_total == 0:
         return None
-    buf = np.frombuffer(raw + bytes(_PAD), dtype=np.uint8)
+    # the fixed-width runs read whole lines, newline included: inside the text if it ends with one
+    buf = np.frombuffer(raw if raw.endswith(b"\n") else raw + bytes(_PAD), dtype=np.uint8)
     starts, ends = line_bounds(buf, n_total)
     if starts.size == 0:
         return None
     parts = Parts()
     rest = _fixed_runs(raw, buf, starts, ends, parts)
     if rest.size:
-        bad = general_lines(raw, buf, starts[rest], ends[rest], rest, parts)
+        padded = buf if buf.size > n_total else np.frombuffer(raw + bytes(_PAD), dtype=np.uint8)  # gathers run past
+        bad = general_lines(raw, padded, starts[rest], ends[rest], rest, parts)
         if bad is None or bad.size > max(100, starts.size // 10):
             return None  # mostly another shape: python-can reads it all
         if bad.size:

@@ -120,9 +120,16 @@ def run_arrays(fa: FrameArrays, settings: "Settings", pipe: BatchPlan | None = N
         missing[name] = tick_t - last > deadline
     primary = est[:, _F[settings.estimation.primary]] if n_ticks else np.zeros(0)
     status = _status(pipe, primary, missing, seen, n_ticks)
-    cum = {k: np.concatenate(([0], np.cumsum(v)))[fed] for k, v in inputs.events.items()}
+    cum = {k: _sum_before(v, fed) for k, v in inputs.events.items()}
     ctx = _Context(pipe, est, status, primary, missing, seen, cum, asin)
     return _encode(pipe, tick_t, rows, ctx), inputs
+
+
+def _sum_before(v: np.ndarray, fed: np.ndarray) -> np.ndarray:
+    """Per tick, the sum of ``v`` over the frames fed before it (``v[:fed].sum()``), over the
+    nonzero entries only: most counters are zero at almost every frame."""
+    nz = np.flatnonzero(v)
+    return np.concatenate(([0], np.cumsum(v[nz])))[np.searchsorted(nz, fed, side="left")]
 
 
 def _status(pipe: BatchPlan, primary: np.ndarray, missing: dict, seen: dict, n: int) -> np.ndarray:
@@ -213,7 +220,7 @@ def _diag_latch(rows: np.ndarray, names: list[str], asin: np.ndarray) -> np.ndar
     """DiagAsinSaturated per row: the ticks' flags latched since the previous diag frame
     (each diag frame built takes and clears the latch)."""
     flags_upto = np.cumsum(asin)  # flags taken at ticks 0..j
-    is_diag = np.array([names[s].startswith("TiltDiag") for s in rows[:, 1]], dtype=bool)
+    is_diag = np.array([name.startswith("TiltDiag") for name in names], dtype=bool)[rows[:, 1]]  # per slot, then row
     diag_rows = np.flatnonzero(is_diag)
     at = flags_upto[rows[diag_rows, 0]] if diag_rows.size else np.zeros(0, dtype=np.int64)
     before = np.concatenate(([0], at[:-1]))
