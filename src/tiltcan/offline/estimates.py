@@ -28,6 +28,7 @@ import numpy as np
 from tiltcan.estimation import EstimatorBank, Estimates
 
 if TYPE_CHECKING:
+    from tiltcan.estimation.batch import BatchInputs
     from tiltcan.estimation.settings import EstimationSettings
     from tiltcan.offline.inputs import InputStream
 
@@ -43,25 +44,39 @@ _SCALE = 0.001  # deg and deg/s of TiltEstimate, TiltAlgorithms*, DiagGyroBias
 
 
 class _Events:
-    """Accepted samples of the bank's inputs, merged in arrival (file) order."""
+    """Accepted samples of the bank's inputs, merged in arrival (file) order: ``index`` (file
+    index) and ``kind`` per event; each input's own arrays, and ``t``, ``a``, ``b`` merged
+    (built on first use: only the stream replay reads them)."""
 
     def __init__(self, streams: "dict[str, InputStream]") -> None:
-        parts = []
-        for name, kind in _KIND.items():
+        self.inputs = []
+        for name in _KIND:
             s = streams[name]
             if name == "accel":
                 a, b = s.values["AccelX"], s.values["AccelY"]
             else:
                 a = s.values["PendulumAngle" if name == "pendulum" else "GyroRate"]
-                b = np.full(a.size, np.nan)
-            parts.append((s.index, np.full(s.index.size, kind, dtype=np.int8), s.t, a, b))
-        index = np.concatenate([p[0] for p in parts])
-        order = np.argsort(index, kind="stable")
+                b = None
+            self.inputs.append((s.t, a, b))
+        sizes = [s.index.size for s in (streams[name] for name in _KIND)]
+        index = np.concatenate([streams[name].index for name in _KIND])
+        self._order = order = np.argsort(index, kind="stable")
         self.index = index[order]
-        self.kind = np.concatenate([p[1] for p in parts])[order]
-        self.t = np.concatenate([p[2] for p in parts])[order]
-        self.a = np.concatenate([p[3] for p in parts])[order]
-        self.b = np.concatenate([p[4] for p in parts])[order]
+        self.kind = np.repeat(np.array(list(_KIND.values()), dtype=np.int8), sizes)[order]
+        self.row = np.concatenate([np.arange(n) for n in sizes])[order]  # row in its input's arrays
+
+    def merged(self, k: int) -> np.ndarray:
+        """Column ``k`` (0 t, 1 a, 2 b: AccelY, nan for the others) in feed order."""
+        cols = [c[k] if c[k] is not None else np.full(c[0].size, np.nan) for c in self.inputs]
+        return np.concatenate(cols)[self._order]
+
+    def batch_inputs(self) -> "BatchInputs":
+        """The same as ``BatchInputs.from_events(kind, t, a, b)``: each input's rows as they came."""
+        from tiltcan.estimation.batch import BatchInputs
+
+        (pt, pv, _), (gt, gv, _), (at, ax, ay) = (tuple(np.ascontiguousarray(x, dtype=np.float64)
+                                                       if x is not None else None for x in c) for c in self.inputs)
+        return BatchInputs(pt, pv, gt, gv, at, ax, ay, self.kind, self.row, np.empty(0))
 
 
 def sample_estimates(settings: "EstimationSettings", streams: "dict[str, InputStream]",
@@ -89,10 +104,10 @@ def sample_estimates(settings: "EstimationSettings", streams: "dict[str, InputSt
 
 def _twins(settings: "EstimationSettings", ev: _Events,
            fed_before: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
-    from tiltcan.estimation.batch import VALUES, BatchBank, BatchInputs
+    from tiltcan.estimation.batch import VALUES, BatchBank
     from tiltcan.estimation.batch.result import take
 
-    bank = BatchBank(BatchInputs.from_events(ev.kind, ev.t, ev.a, ev.b))
+    bank = BatchBank(ev.batch_inputs())
     res = bank.run(settings, tuple(n for n in VALUES if n != "adaptive"))
     e = fed_before - 1
     seen = e >= 0
@@ -145,7 +160,7 @@ def _last_near_boundary(est: np.ndarray, names: tuple[str, ...] = _UNCERTAIN) ->
 def _replay(settings: "EstimationSettings", ev: _Events, fed_before: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The streaming bank fed the same samples; read at every tick."""
     bank = EstimatorBank(settings)
-    kinds, ts, va, vb = ev.kind.tolist(), ev.t.tolist(), ev.a.tolist(), ev.b.tolist()
+    kinds, ts, va, vb = ev.kind.tolist(), ev.merged(0).tolist(), ev.merged(1).tolist(), ev.merged(2).tolist()
     on_p, on_g, on_a = bank.on_pendulum, bank.on_gyro, bank.on_accel
     estimates, take = bank.estimates, bank.take_asin_saturated
     out, flags = [], []

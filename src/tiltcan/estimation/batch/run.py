@@ -80,6 +80,7 @@ class _Plan:
     blocks: Blocks
     step_value: Index  # loop step (feed order) -> row of [gyro values, measurement values]
     step_at: Index  # per event: the last loop step at or before it (-1: none)
+    step_gyro: Index  # per loop step: the last used gyro row at its event
 
 
 class BatchBank:
@@ -184,7 +185,8 @@ class BatchBank:
         phi_taken = self.p_phi[taken] if m != "accel" else meas_t[taken]
         self._serial += 1
         plan = _Plan(self._serial, valid, taken, meas_t[taken].tolist(), phi_taken.tolist(), role[role > 0].tolist(), blk, order,
-                     np.maximum.accumulate(step_of_event) if step_of_event.size else step_of_event)
+                     np.maximum.accumulate(step_of_event) if step_of_event.size else step_of_event,
+                     self.g_at[step_event[order]])
         kept = self._plans.setdefault(key, [])
         if len(kept) >= _PART_CACHE:
             kept.pop(0)
@@ -307,9 +309,9 @@ class BatchBank:
                 psi = (s.pendulum.damping * take(trace.x1, self.p_gyro) + s.pendulum.lever
                        * take(trace.x2, self.p_gyro)) * RAD
                 src["model"] = (np.where(f.alive, self.p_phi + psi, np.nan), pa)
-            if "rate" in want:
-                g_ev = take(self.g_r, self.g_at)
-                src["rate"] = (g_ev - take(bias0, st), np.arange(self.t.size))
+            if "rate" in want:  # per loop step: every used gyro sample is one, so between an event
+                # and its last step the gyro row and the bias stay those of the step (nan before any)
+                src["rate"] = (self.g_r[plan.step_gyro] - bias0, st)
             if "gyro_bias" in want:
                 src["gyro_bias"] = (bias, st)
         if "alg3" in want:
