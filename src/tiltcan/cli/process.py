@@ -89,6 +89,9 @@ def _do_process(args: argparse.Namespace) -> int:
 
     os.environ.setdefault(*_BLAS_THREADS)
     from tiltcan.errors import ConfigError, LogFormatError
+    from tiltcan.offline.heap import keep_freed_memory
+
+    keep_freed_memory()  # this process and the workers it forks
 
     settings = settings_from_args(args)
     inputs = [str(p) for p in args.input]
