@@ -3,7 +3,7 @@
     python benchmarks/bench_process.py [--runs N] [--no-dask] [--fleet-seconds S] [--set KEY=VALUE ...]
 
 1. Real-time factor of ``tiltcan process`` on a 30 s log of three sensors at 1 kHz
-   (90,000 frames), end to end as a user runs it (a fresh ``python -m tiltcan`` process,
+   (90,000 frames), end to end as a user runs it (a fresh ``tiltcan`` process, the installed script,
    start-up included), pinned to one core, for candump ``.log`` and ``.blf``; median of
    ``--runs``, wall and CPU (user + sys of the child). Measured with the package's
    bytecode compiled, as an installed wheel has it (``compileall`` into the tree's
@@ -64,10 +64,13 @@ def _log(tmp: Path, seconds: float = SECONDS, blf: bool = True) -> tuple[Path, P
 
 
 SETTINGS: list[str] = []  # --set KEY=VALUE, passed to every run
+# what users run: the installed ``tiltcan`` script beside this Python (``python -m tiltcan`` without it)
+_SCRIPT = Path(sys.executable).with_name("tiltcan")
+TILTCAN = [str(_SCRIPT)] if _SCRIPT.is_file() else [sys.executable, "-m", "tiltcan"]
 
 
 def _cmd(args: list[str], one_core: bool) -> list[str]:
-    base = [sys.executable, "-m", "tiltcan", "process", *args, "-q"]
+    base = [*TILTCAN, "process", *args, "-q"]
     for item in SETTINGS:
         base += ["--set", item]
     if one_core and shutil.which("taskset"):
