@@ -79,7 +79,9 @@ def ticks(pipe: BatchPlan, fa: FrameArrays, start: int | None) -> tuple[np.ndarr
     keys_n = np.array([rank[slots[i].name] for i in range(len(slots))])[s]
     order = np.lexsort((keys_n, keys_p, d))
     d, s = d[order], s[order]
-    tick_t, tick_of_row = np.unique(d, return_inverse=True)
+    first = np.ones(d.size, dtype=bool)  # d is sorted: np.unique without sorting it again
+    first[1:] = d[1:] != d[:-1]
+    tick_t, tick_of_row = d[first], np.cumsum(first) - 1
     fed = np.searchsorted(running, tick_t, side="left") + start + 1
     last = t[-1]
     keep_tick = (fed < len(t)) | (tick_t <= last)  # the rest are neither reached nor flushed

@@ -57,22 +57,27 @@ def run_inputs(fa: FrameArrays, plan: "BatchPlan") -> InputResult:
                                                   "ignored_frames", "bus_errors", "inputs_used")}
     reasons: dict[str, int] = {}
     ev["bus_errors"][fa.err] = 1
-    route = np.full(n, -1, dtype=np.int64)
+    route = np.full(n, -1, dtype=np.int8)
     names = list(INPUT_MESSAGE)
+    standard = ~(fa.ext | fa.err)  # an error frame routes nowhere
     for k, name in enumerate(names):
-        route[(fa.fid == plan.message(INPUT_MESSAGE[name]).frame_id) & ~fa.ext] = k
-    route[fa.err] = -1
-    ev["ignored_frames"][(route < 0) & ~fa.err] = 1
+        route[(fa.fid == plan.message(INPUT_MESSAGE[name]).frame_id) & standard] = k
+    ignored = route < 0
+    ignored &= ~fa.err
+    ev["ignored_frames"][ignored] = 1
     finite = np.isfinite(fa.t)
+    all_finite = bool(finite.all())
     routed_ok = np.flatnonzero((route >= 0) & finite)
     start = int(routed_ok[0]) if routed_ok.size else None
     streams = {}
     for k, name in enumerate(names):
         sel = route == k
-        bad_t = np.flatnonzero(sel & ~finite)
-        ev["invalid_frames"][bad_t] = 1
-        _count(reasons, f"{name}: timestamp not finite", bad_t.size)
-        streams[name] = _one_input(fa, np.flatnonzero(sel & finite), name, plan, ev, reasons)
+        if not all_finite:
+            bad_t = np.flatnonzero(sel & ~finite)
+            ev["invalid_frames"][bad_t] = 1
+            _count(reasons, f"{name}: timestamp not finite", bad_t.size)
+            sel &= finite
+        streams[name] = _one_input(fa, np.flatnonzero(sel), name, plan, ev, reasons)
     return InputResult(streams, start, ev, reasons)
 
 
@@ -196,8 +201,11 @@ def _all_accepted(t: np.ndarray, counters: np.ndarray | None, state: InputState,
             elapsed = dt / before
         known = before > 0.0
         laps = known & (elapsed > delta + COUNTER_MODULO / 2)
-        extra = np.where(laps, COUNTER_MODULO * np.rint((elapsed - delta) / COUNTER_MODULO), 0).astype(np.int64)
-        lost[idx[1:]] += delta - 1 + extra
+        if laps.any():
+            extra = np.where(laps, COUNTER_MODULO * np.rint((elapsed - delta) / COUNTER_MODULO), 0).astype(np.int64)
+            lost[idx[1:]] += delta - 1 + extra
+        elif (delta != 1).any():  # else no frame was lost
+            lost[idx[1:]] += delta - 1
         state.counter._last = int(counters[-1])  # noqa: SLF001
     state.last_time, state.period, state.frames = float(t[-1]), float(period[-1]), n
     state.span_times.extend(t[found.anchor:].tolist())

@@ -147,10 +147,11 @@ def time_sums(t: Array, pos: NDArray[np.int64], window: int) -> TimeSums | None:
     idx[:, w + 1::2] = qc
     sign[:, w + 1::2] = q_ok
     raw = t[idx] - t[ref][:, None]
+    sq = raw * raw  # the same products as before, each formed once
     u = raw * sign
-    u2 = (raw * raw) * sign
-    u3 = ((raw * raw) * raw) * sign
-    u4 = ((raw * raw) * (raw * raw)) * sign
+    u2 = sq * sign
+    u3 = (sq * raw) * sign
+    u4 = (sq * sq) * sign
     cols = np.concatenate([[w - 1], w + 2 * j - 1])  # after each sample of the period
     rows = np.repeat(np.arange(ref.size), w)
     cc = np.tile(cols, ref.size)
