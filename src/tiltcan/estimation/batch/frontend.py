@@ -58,11 +58,12 @@ def affine_scan(a: Array, c: Array) -> Array:
     nb = -(-n // B)
     pad = nb * B - n
     aa = np.concatenate([a, np.ones(pad)]).reshape(nb, B).T.copy()  # (position, block)
-    cc = np.concatenate([c, np.zeros(pad)]).reshape(nb, B).T
+    cc = np.concatenate([c, np.zeros(pad)]).reshape(nb, B).T.copy()  # rows contiguous, as y's
     y = np.empty_like(cc)
     y[0] = cc[0]
-    for p in range(1, B):
-        y[p] = aa[p] * y[p - 1] + cc[p]
+    for p in range(1, B):  # y_p = a_p y_{p-1} + c_p: the product, then the sum, in place
+        np.multiply(aa[p], y[p - 1], out=y[p])
+        y[p] += cc[p]
     A = np.cumprod(aa, axis=0)
     carry = [0.0] * nb
     prev = 0.0
@@ -116,7 +117,7 @@ class TimeSums:
     y_ref: NDArray[np.int64]  # (periods,): the rebuild sample (the sums' reference)
     u: Array  # t[idx] - t_ref, times sign
     u2: Array  # u * u, times sign
-    take: tuple[NDArray[np.int64], NDArray[np.int64]]  # (row, column) of each ready sample's sums
+    take: NDArray[np.int64]  # flat position (row * columns + column) of each ready sample's sums
     out: NDArray[np.int64]  # the ready samples
     un: Array  # their time minus the reference
     s: tuple[Array, ...]  # s0 .. s4 at the ready samples
@@ -159,14 +160,15 @@ def time_sums(t: Array, pos: NDArray[np.int64], window: int) -> TimeSums | None:
     ok = np.concatenate([np.ones((ref.size, 1), dtype=bool), q_ok], axis=1).reshape(-1)
     ready = ok & (pos[np.minimum(sample, n - 1)] >= w - 1)
     rows, cc, out = rows[ready], cc[ready], sample[ready]
+    flat = rows * idx.shape[1] + cc  # one 1-D take per sum instead of a 2-D gather
     acc = np.add.accumulate
-    s0, s1, s2, s3, s4 = (acc(a, axis=1)[rows, cc] for a in (sign, u, u2, u3, u4))
+    s0, s1, s2, s3, s4 = (acc(a, axis=1).ravel()[flat] for a in (sign, u, u2, u3, u4))
     m0 = s2 * s4 - s3 * s3
     m1 = s1 * s4 - s2 * s3
     m2 = s1 * s3 - s2 * s2
     det = s0 * m0 - s1 * m1 + s2 * m2
     un = t[out] - t[ref[rows]]
-    return TimeSums(w, idx, sign, ref, u, u2, (rows, cc), out, un, (s0, s1, s2, s3, s4), (m0, m1, m2, det))
+    return TimeSums(w, idx, sign, ref, u, u2, flat, out, un, (s0, s1, s2, s3, s4), (m0, m1, m2, det))
 
 
 def local_quadratic(ts: TimeSums | None, y: Array, n: int) -> tuple[Array, Array]:
@@ -178,10 +180,10 @@ def local_quadratic(ts: TimeSums | None, y: Array, n: int) -> tuple[Array, Array
         return d1, d2
     v = (y[ts.idx] - y[ts.y_ref][:, None])
     acc = np.add.accumulate
-    rows, cc = ts.take
-    r0 = acc(v * ts.sign, axis=1)[rows, cc]
-    r1 = acc(v * ts.u, axis=1)[rows, cc]  # v * (u sign) = (v * u) sign: the sign is exact
-    r2 = acc(v * ts.u2, axis=1)[rows, cc]
+    flat = ts.take
+    r0 = acc(v * ts.sign, axis=1).ravel()[flat]
+    r1 = acc(v * ts.u, axis=1).ravel()[flat]  # v * (u sign) = (v * u) sign: the sign is exact
+    r2 = acc(v * ts.u2, axis=1).ravel()[flat]
     s0, s1, s2, s3, s4 = ts.s
     m0, m1, m2, det = ts.m
     # Cramer's rule on the normal equations, as LocalQuadratic.derivatives
