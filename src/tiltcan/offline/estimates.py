@@ -128,8 +128,7 @@ def _twins(settings: "EstimationSettings", ev: _Events,
     k, l, m, nn = res.alg3_params
     for name, value in (("k", k), ("l", l), ("m", m), ("n", nn)):
         est[:, FIELDS.index(name)] = value
-    count = np.concatenate(([0], np.cumsum(res.clipped)))
-    c = count[fed_before]
+    c = np.searchsorted(np.flatnonzero(res.clipped), fed_before, side="left")  # clipped events before each tick
     asin = c > np.concatenate(([0], c[:-1]))
     return est, asin
 

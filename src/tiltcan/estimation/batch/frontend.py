@@ -117,11 +117,32 @@ class TimeSums:
     y_ref: NDArray[np.int64]  # (periods,): the rebuild sample (the sums' reference)
     u: Array  # t[idx] - t_ref, times sign
     u2: Array  # u * u, times sign
-    take: NDArray[np.int64]  # flat position (row * columns + column) of each ready sample's sums
+    take: tuple[NDArray[np.int64], NDArray[np.int64]]  # (row, column) of each ready sample's sums
     out: NDArray[np.int64]  # the ready samples
     un: Array  # their time minus the reference
     s: tuple[Array, ...]  # s0 .. s4 at the ready samples
     m: tuple[Array, Array, Array, Array]  # m0, m1, m2, det
+
+
+_COLUMN_LOOP = 64  # rows at most this long are summed one column at a time for all rows
+
+
+def running_sums(parts: tuple[Array, ...], rows: NDArray[np.int64], cols: NDArray[np.int64]) -> list[Array]:
+    """``np.add.accumulate(p, axis=1)[rows, cols]`` for each ``(periods, columns)`` part: the
+    same sequential sum along each row (``s_c = s_{c-1} + x_c``), computed a column at a time
+    for every row and part at once (numpy's accumulate runs row by row)."""
+    n_rows, n_cols = parts[0].shape
+    if n_cols > _COLUMN_LOOP:
+        return [np.add.accumulate(p, axis=1).ravel()[rows * n_cols + cols] for p in parts]
+    k = len(parts)
+    acc = np.empty((n_cols, k, n_rows))
+    for i, p in enumerate(parts):
+        acc[:, i, :] = p.T
+    for c in range(1, n_cols):
+        acc[c] += acc[c - 1]
+    flat = acc.reshape(-1)
+    at = cols * (k * n_rows) + rows
+    return [flat[at + i * n_rows] for i in range(k)]
 
 
 def time_sums(t: Array, pos: NDArray[np.int64], window: int) -> TimeSums | None:
@@ -160,15 +181,13 @@ def time_sums(t: Array, pos: NDArray[np.int64], window: int) -> TimeSums | None:
     ok = np.concatenate([np.ones((ref.size, 1), dtype=bool), q_ok], axis=1).reshape(-1)
     ready = ok & (pos[np.minimum(sample, n - 1)] >= w - 1)
     rows, cc, out = rows[ready], cc[ready], sample[ready]
-    flat = rows * idx.shape[1] + cc  # one 1-D take per sum instead of a 2-D gather
-    acc = np.add.accumulate
-    s0, s1, s2, s3, s4 = (acc(a, axis=1).ravel()[flat] for a in (sign, u, u2, u3, u4))
+    s0, s1, s2, s3, s4 = running_sums((sign, u, u2, u3, u4), rows, cc)
     m0 = s2 * s4 - s3 * s3
     m1 = s1 * s4 - s2 * s3
     m2 = s1 * s3 - s2 * s2
     det = s0 * m0 - s1 * m1 + s2 * m2
     un = t[out] - t[ref[rows]]
-    return TimeSums(w, idx, sign, ref, u, u2, flat, out, un, (s0, s1, s2, s3, s4), (m0, m1, m2, det))
+    return TimeSums(w, idx, sign, ref, u, u2, (rows, cc), out, un, (s0, s1, s2, s3, s4), (m0, m1, m2, det))
 
 
 def local_quadratic(ts: TimeSums | None, y: Array, n: int) -> tuple[Array, Array]:
@@ -179,11 +198,8 @@ def local_quadratic(ts: TimeSums | None, y: Array, n: int) -> tuple[Array, Array
     if ts is None or ts.out.size == 0:
         return d1, d2
     v = (y[ts.idx] - y[ts.y_ref][:, None])
-    acc = np.add.accumulate
-    flat = ts.take
-    r0 = acc(v * ts.sign, axis=1).ravel()[flat]
-    r1 = acc(v * ts.u, axis=1).ravel()[flat]  # v * (u sign) = (v * u) sign: the sign is exact
-    r2 = acc(v * ts.u2, axis=1).ravel()[flat]
+    # v * (u sign) = (v * u) sign: the sign is exact
+    r0, r1, r2 = running_sums((v * ts.sign, v * ts.u, v * ts.u2), *ts.take)
     s0, s1, s2, s3, s4 = ts.s
     m0, m1, m2, det = ts.m
     # Cramer's rule on the normal equations, as LocalQuadratic.derivatives
