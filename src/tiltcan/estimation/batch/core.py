@@ -78,6 +78,33 @@ def schedule(meas_t: list[float], update_hz: float, sorted_times: bool = False) 
     return role
 
 
+def regular_schedule(meas_t: Array, update_hz: float) -> NDArray[np.int64] | None:
+    """:func:`schedule` for non-decreasing times, as arrays, when no update comes a whole
+    period late (None otherwise: then :func:`schedule`). Then each next due time is the last
+    plus the period (``max`` never picks the measurement's time), the sequential sums of
+    ``np.cumsum`` are the loop's ``nxt + period``, and each update is the first measurement
+    at or after its due time (``searchsorted``: the loop's ``t < nxt`` comparisons)."""
+    n = meas_t.size
+    if n < 2 or not update_hz > 0.0:
+        return None
+    period = 1.0 / update_hz
+    first = float(meas_t[0])
+    k = int((float(meas_t[-1]) - first) / period) + 2  # due times: more than there can be updates
+    if not 0 < k <= 4 * n:
+        return None
+    steps = np.full(k, period)
+    steps[0] = first + period
+    due = np.cumsum(steps)
+    at = np.searchsorted(meas_t, due, side="left")
+    m = int(np.searchsorted(at, n, side="left"))  # the due times that find a measurement
+    if m >= k or (m and at[0] < 1) or not (meas_t[at[:m]] < due[1:m + 1]).all():
+        return None
+    role = np.zeros(n, dtype=np.int64)
+    role[at[:m]] = 2
+    role[0] = 1
+    return role
+
+
 @dataclass(frozen=True)
 class Blocks:
     """The gyro samples cut at Kalman events; depends on the data and schedule only."""

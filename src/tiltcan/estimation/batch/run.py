@@ -21,7 +21,7 @@ from numpy.typing import NDArray
 from tiltcan.estimation.algorithms import DEG, RAD
 from tiltcan.estimation.batch.adaptive import adaptive_angles, sorted_unique
 from tiltcan.estimation.batch.core import (
-    Z_ALG3, Z_FIXED, Z_MODEL, Blocks, CoreSet, CoreTrace, blocks, run_core, schedule,
+    Z_ALG3, Z_FIXED, Z_MODEL, Blocks, CoreSet, CoreTrace, blocks, regular_schedule, run_core, schedule,
 )
 from tiltcan.estimation.batch.frontend import local_quadratic, prefilter, segments, time_sums, window_slope
 from tiltcan.estimation.batch.inputs import ACCEL, GYRO, PENDULUM, BatchInputs
@@ -173,7 +173,9 @@ class BatchBank:
         vm = np.flatnonzero(valid)
         vt = meas_t[vm]
         in_order = bool((vt[1:] >= vt[:-1]).all())  # nan compares False: then the plain loop
-        role = schedule(vt.tolist(), s.kalman.update_hz, in_order)
+        role = regular_schedule(vt, s.kalman.update_hz) if in_order else None
+        if role is None:
+            role = schedule(vt.tolist(), s.kalman.update_hz, in_order)
         taken = vm[role > 0]
         events = meas_event[taken]
         blk = blocks(self.g_t, self.g_r, f.gyro_gap, self.g_at[events])
