@@ -144,27 +144,32 @@ def _fixed_run(raw: bytes, buf: np.ndarray, start: int, rows: int, width: int) -
     if flag:
         ok &= (m[:, -3] == 32) & _FLAGS[m[:, -2]]
     digits = m[:, ts_cols] - 48  # uint8: anything but a digit wraps above 9
-    ids = HEX[m[:, s2 + 1:hash_]]
-    pairs = _pair_table()[np.ascontiguousarray(m[:, hash_ + 1:hash_ + 1 + hex_width]).view("<u2")]
+    table = _pair_table()
+    id_hi = table[m[:, s2 + 1:s2 + 3].view("<u2")[:, 0]]  # the ID's first two hex digits as one byte
+    id_lo = HEX[m[:, s2 + 3]]
+    bad_id = (id_hi < 0) | (id_lo < 0)
+    if bad_id.any():
+        ok &= ~bad_id
+    pairs = table[m[:, hash_ + 1:hash_ + 1 + hex_width].view("<u2")]  # rows' last axis is contiguous
     chan = m[:, s1 + 1:s2]
     if (chan == chan[0]).all():  # one channel name in the run (the usual case): judge it once
         bad_chan = np.broadcast_to(~_CHANNEL_OK[chan[0]], chan.shape)
     else:
         bad_chan = ~_CHANNEL_OK[chan]
-    for bad_cells in (digits > 9, bad_chan, ids < 0, pairs < 0):
+    for bad_cells in (digits > 9, bad_chan, pairs < 0):
         if bad_cells.any():  # rare: one pass over the cells decides most runs
             ok &= ~bad_cells.any(axis=1)
     if not ok.all():
         keep = np.flatnonzero(ok)
         if keep.size < rows // 2:
             return None
-        digits, ids, pairs = digits[keep], ids[keep], pairs[keep]
+        digits, id_hi, id_lo, pairs = digits[keep], id_hi[keep], id_lo[keep], pairs[keep]
     else:
         keep = np.arange(rows)
     n = keep.size
     payload = np.zeros((n, 8), dtype=np.uint8)
     payload[:, :hex_width // 2] = pairs
-    fid = ((ids[:, 0] << 8) | (ids[:, 1] << 4) | ids[:, 2]).astype(np.int64)  # 3 hex digits fit int16
+    fid = (id_hi.astype(np.int64) << 4) | id_lo
     zeros = np.zeros(n, dtype=bool)
     row0 = start + int(keep[0]) * width
     frames = FrameArrays(digits_to_time(digits, close - dot - 1 if dot > 0 else 0), fid, zeros, zeros.copy(),
