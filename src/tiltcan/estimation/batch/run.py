@@ -99,9 +99,11 @@ class BatchBank:
         self.is_p = used & (kind == PENDULUM)
         self.is_g = used & (kind == GYRO)
         self.is_a = used & (kind == ACCEL)
-        self.p_at = np.cumsum(self.is_p) - 1  # per event: the last used pendulum row (-1: none)
-        self.g_at = np.cumsum(self.is_g) - 1
-        self.a_at = np.cumsum(self.is_a) - 1
+        # per event: the last used row of each input (-1: none); summed as int64 (np.cumsum of
+        # a bool mask gives the same int64 counts at half the speed)
+        self.p_at = self.is_p.astype(np.int64).cumsum() - 1
+        self.g_at = self.is_g.astype(np.int64).cumsum() - 1
+        self.a_at = self.is_a.astype(np.int64).cumsum() - 1
         self.p_event = np.flatnonzero(self.is_p)  # per used pendulum sample: its event
         self.p_gyro = self.g_at[self.p_event]  # and the last used gyro row before it
         self._p_gyro_t = np.where(self.p_gyro >= 0, take(self.g_t, self.p_gyro), -np.inf)
