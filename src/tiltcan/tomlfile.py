@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import tomllib
 from pathlib import Path
 from typing import Any
 
@@ -11,6 +10,8 @@ from tiltcan.errors import ConfigError, TiltcanError
 
 def read_toml(path: Path | str, what: str, error: type[TiltcanError] = ConfigError) -> dict[str, Any]:
     """Parse ``path``; any failure is ``error("<what> <path>: <reason>")``."""
+    import tomllib  # here, not at the top: ~2 ms of start-up that ``tiltcan process`` without a file skips
+
     path = Path(path)
     try:
         with open(path, "rb") as fh:

@@ -17,7 +17,7 @@ from tiltcan.offline.frames import FrameArrays
 from tiltcan.offline.wirevec import MessageLayout, crc8, raw, scaled
 from tiltcan.offline.periods import span_periods
 from tiltcan.pipeline.inputs import INPUT_MESSAGE, InputState
-from tiltcan.wire.e2e import COUNTER_INVALID, COUNTER_MODULO, CounterVerdict
+from tiltcan.wire.counter import COUNTER_INVALID, COUNTER_MODULO, CounterVerdict
 
 if TYPE_CHECKING:
     from tiltcan.offline.plan import BatchPlan

@@ -7,7 +7,7 @@ from collections import deque
 from dataclasses import dataclass, field
 
 from tiltcan.pipeline.settings import InputSettings, InputsSettings
-from tiltcan.wire.e2e import CounterTracker
+from tiltcan.wire.counter import CounterTracker
 
 # The pipeline's names for the sensors, and the input message each one sends.
 INPUT_MESSAGE = {
