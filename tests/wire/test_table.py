@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import json
 import random
 import subprocess
@@ -13,7 +14,7 @@ import pytest
 
 from tiltcan.errors import DatabaseError
 from tiltcan.wire import Codec
-from tiltcan.wire.table import GENERATED, load_table, render
+from tiltcan.wire.table import GENERATED, load_table, render, sha256_of
 
 ROOT = Path(__file__).resolve().parents[2]
 DBC = ROOT / "dbc" / "tiltcan.dbc"
@@ -49,6 +50,14 @@ def test_a_stale_or_foreign_generated_file_is_not_used(tmp_path, monkeypatch):
     stale.write_text("not json")
     monkeypatch.setattr(table_module, "_LOADED", {})
     assert load_table(DBC).source == "cantools"
+
+
+def test_dbc_digest_is_hashlibs_sha256(tmp_path):
+    """sha256_of avoids importing hashlib (start-up); the digest must be hashlib's own."""
+    other = tmp_path / "x.dbc"
+    other.write_bytes(bytes(range(256)) * 300)
+    for path in (DBC, other):
+        assert sha256_of(path) == hashlib.sha256(path.read_bytes()).hexdigest()
 
 
 def test_missing_or_invalid_dbc_is_one_clear_error(tmp_path):

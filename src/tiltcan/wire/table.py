@@ -15,7 +15,6 @@ There is no second, hand-written copy of any layout: every number here is cantoo
 
 from __future__ import annotations
 
-import hashlib
 import json
 import math
 from dataclasses import dataclass
@@ -103,7 +102,17 @@ def _message_json(m: MessageSpec) -> dict[str, Any]:
 
 
 def sha256_of(path: Path) -> str:
-    return hashlib.sha256(path.read_bytes()).hexdigest()
+    # Start-up of ``tiltcan process``: importing hashlib loads OpenSSL (~3 ms); CPython's own
+    # SHA-256 module, the one hashlib itself falls back to, gives the same digest without it.
+    # tests/wire/test_table.py checks the digest against hashlib's.
+    try:
+        from _sha256 import sha256  # CPython 3.11
+    except ImportError:
+        try:
+            from _sha2 import sha256  # type: ignore[no-redef]  # CPython 3.12+
+        except ImportError:  # another interpreter
+            from hashlib import sha256  # type: ignore[no-redef]
+    return sha256(path.read_bytes()).hexdigest()
 
 
 def _conversion_kind(conversion: object) -> tuple[str, float, float]:
