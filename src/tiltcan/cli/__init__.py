@@ -19,6 +19,27 @@ EXIT_FAILURE = 1   # the work failed at run time (a bus that never opened, an un
 EXIT_USAGE = 2     # the command, a file or a setting named on it is wrong
 
 
+# Start-up of a ``tiltcan`` process allocates objects that live as long as it (modules,
+# classes, numpy's tables): the cyclic collector's ~50 passes over them while they are
+# created free nothing and cost ~5-8 ms of a 0.2 s ``tiltcan process``. console_main pauses
+# the collector; end_startup freezes what start-up made (never walked again) and resumes it.
+_startup_paused = False
+
+
+def end_startup() -> None:
+    """Start-up is over: freeze what it allocated and turn the collector back on.
+
+    A no-op unless :func:`console_main` paused the collector (in-process callers of
+    :func:`main` keep theirs as it is), and after the first call. :func:`main` calls it
+    before the command runs, unless the subcommand sets ``ends_startup`` and calls it
+    itself once its own imports are done."""
+    global _startup_paused
+    if _startup_paused:
+        _startup_paused = False
+        gc.freeze()
+        gc.enable()
+
+
 def _subcommand_modules(only: str | None = None) -> list[object]:
     names = (only,) if only in SUBCOMMANDS else SUBCOMMANDS
     return [importlib.import_module(f"tiltcan.cli.{name}") for name in names]
@@ -44,6 +65,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     parser = build_parser(argv[0] if argv else None)
     args = parser.parse_args(argv)
+    if not getattr(args, "ends_startup", False):
+        end_startup()
     try:
         return int(args.func(args))
     except ConfigError as exc:
@@ -64,7 +87,15 @@ def console_main() -> None:
 
     What is alive when the command is done lives until exit: frozen, the interpreter's
     final collection does not walk it (~10 ms of a 0.25 s ``tiltcan process``); the
-    command's files are closed by then."""
-    code = main()
+    command's files are closed by then. The collector is paused for start-up (see
+    :func:`end_startup`)."""
+    global _startup_paused
+    if gc.isenabled():
+        gc.disable()
+        _startup_paused = True
+    try:
+        code = main()
+    finally:
+        end_startup()  # a no-op once the command has called it
     gc.freeze()
     sys.exit(code)

@@ -48,7 +48,7 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
              "each accepted update",
     )
     add_settings_options(parser)
-    parser.set_defaults(func=_do_process)
+    parser.set_defaults(func=_do_process, ends_startup=True)  # after the engine's imports (tiltcan.cli.end_startup)
 
 
 def print_report(report: "ProcessReport", console: "Console") -> None:
@@ -142,6 +142,7 @@ def _single(source: str, args: argparse.Namespace, settings) -> int:  # type: ig
 
     if _same_file(source, args.output):
         raise LogFormatError(f"output log {args.output}: is the input log; choose another file")
+    from tiltcan.cli import end_startup
     from tiltcan.fleet.remote import local_copy, published
     from tiltcan.offline.engine import batch_models
 
@@ -149,6 +150,7 @@ def _single(source: str, args: argparse.Namespace, settings) -> int:  # type: ig
         from tiltcan.cli.progress import bar
         from tiltcan.logs import process_log
 
+        end_startup()
         with local_copy(source) as src, published(args.output) as dst, \
                 bar(f"processing {Path(source).name} (frames)", quiet=args.quiet) as advance:
             report = process_log(src, dst, settings, _supervision_io(args.state), progress=advance)
@@ -156,6 +158,7 @@ def _single(source: str, args: argparse.Namespace, settings) -> int:  # type: ig
         from tiltcan.cli.progress import bar
         from tiltcan.offline.engine import STAGES, process_log_batch
 
+        end_startup()
         gc.freeze()  # the engine's modules are imported: out of the collector's way while it runs
         try:
             with local_copy(source) as src, published(args.output) as dst, \
@@ -174,9 +177,11 @@ def _many(jobs: list[tuple[str, str]], args: argparse.Namespace, settings) -> in
     import json
     import time
 
+    from tiltcan.cli import end_startup
     from tiltcan.cli.progress import bar
     from tiltcan.fleet.jobs import default_jobs, failed, run_local
 
+    end_startup()
     workers = args.jobs or default_jobs()
     t0 = time.perf_counter()
     with bar("processing logs", total=len(jobs), quiet=args.quiet) as advance:
