@@ -105,3 +105,22 @@ def test_a_whole_process_run_collects_nothing_during_start_up(tmp_path):
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == "start-up passes: 0 engine imported then: True exit 0", out.stdout + out.stderr
     assert (tmp_path / "out.log").stat().st_size > 1000
+
+
+def test_process_start_up_leaves_out_what_the_batch_path_does_not_use(tmp_path):
+    """tomllib (no config file given), hashlib/OpenSSL (the DBC's digest), the E2E package
+    (counters and CRCs are judged with numpy): none is imported by a batch ``process`` run."""
+    from tiltcan.logs import FrameWriter
+    from tiltcan.sim import simulate
+    from tiltcan.sim.logwriter import iter_frames
+
+    src = tmp_path / "in.log"
+    with FrameWriter(src) as w:
+        for f in iter_frames(simulate("bench", seconds=0.2, seed=1)):
+            w.write(f)
+    code = ("import sys; from tiltcan.cli import main; "
+            f"rc = main(['process', {str(src)!r}, '-o', {str(tmp_path / 'out.log')!r}, '-q']); "
+            "print(rc, sorted(m for m in ('tomllib', 'hashlib', '_hashlib', 'e2e', 'tiltcan.wire.e2e') "
+            "if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=tmp_path)
+    assert out.stdout.split("\n")[0] == "0 []", out.stdout + out.stderr
