@@ -1,12 +1,14 @@
 """Run tiltcan's estimators and the classic peers over the scenario library; print tables.
 
     .venv/bin/python -m tiltcan.comparison.run [--seeds report|tune|N,M] [--classes static,chirp]
-        [--jobs 2] [--vibrations none,idle,ride] [--markdown]
+        [--jobs 2] [--vibrations none,idle,ride] [--calibrated]
 
 Settings: the estimation defaults with each rig's true normalised pendulum parameters
 (what a perfect pendulum calibration would give) and the accelerometer's offsets as
 ``tiltcan calibrate --fit accel`` fits them from a separate log of the same rig (the
-``calibration-holds`` scenario, seed ``CAL_SEED``, written and read back as a candump log). Every estimator is
+``calibration-holds`` scenario, seed ``CAL_SEED``, written and read back as a candump log);
+with ``--calibrated`` the pendulum's parameters too come from ``tiltcan calibrate`` (a 10 s
+``calibration`` log of the rig, idle vibration). Every estimator is
 read on a 10 ms grid; RMS error after ``scored_from`` (1 s start-up; a static hold
 after 4 s of settling). Peers' errors are cached under ``.cache/peers/`` (gitignored),
 keyed by the case and the peers module's source, so a changed peer is re-run.
@@ -66,6 +68,29 @@ def accel_calibrations(rigs) -> dict[str, AccelSettings]:
     return {r.name: accel_calibration(r) for r in rigs}
 
 
+def pendulum_calibration(lrig: LibraryRig, vibration: str = "idle") -> EstimationSettings:
+    """``tiltcan calibrate`` with its default groups (pendulum, differentiator, alg3) on a 10 s
+    log of the ``calibration`` motion on this rig with the potentiometer, engine idling, as
+    issue 9's acceptance calibrates: what a user's params file would hold."""
+    import tempfile
+
+    from tiltcan.calibration.data import read_segment
+    from tiltcan.calibration.fit import calibrate
+    from tiltcan.sim.logwriter import write_log
+    from tiltcan.sim.scenarios import get_scenario
+    from tiltcan.sim.simulator import simulate
+
+    spec = get_scenario("calibration")
+    sensors = dataclasses.replace(spec.sensors, pendulum=dataclasses.replace(spec.sensors.pendulum,
+                                                                             bits=lrig.encoder_bits))
+    result = simulate(spec, seconds=10.0, vibration=vibration, seed=CAL_SEED + 10 + RIGS.index(lrig),
+                      rig=lrig.rig, sensors=sensors)
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / f"cal-{lrig.name}.log"
+        write_log(result, path, truth=False)
+        return calibrate([read_segment(path)], EstimationSettings()).settings
+
+
 def rig_settings(result, base: EstimationSettings | None = None) -> EstimationSettings:
     """The defaults with the rig's true normalised parameters (what calibration will give),
     ``adaptive`` as the primary (``kalman`` runs in every configuration)."""
@@ -117,11 +142,15 @@ def _peer_key(case: Case) -> Path:
 
 
 def evaluate_case(case: Case, settings_base: EstimationSettings | None = None,
-                  accel: AccelSettings | None = None) -> dict[str, float]:
+                  accel: AccelSettings | None = None, fitted: EstimationSettings | None = None) -> dict[str, float]:
     """RMS error (deg) of tiltcan's estimators and every peer on one case (``accel``: the rig's
-    accelerometer calibration; None = the base's)."""
+    accelerometer calibration; None = the base's; ``fitted``: the rig's pendulum calibration
+    (:func:`pendulum_calibration`) instead of its true parameters)."""
     result = case.simulate()
     settings = rig_settings(result, settings_base)
+    if fitted is not None:
+        settings = dataclasses.replace(settings, pendulum=fitted.pendulum, alg3=fitted.alg3,
+                                       differentiator=fitted.differentiator)
     if accel is not None:
         settings = dataclasses.replace(settings, accel=accel)
     # the encoder's resolution (a data-sheet value a user configures): what still averaging
@@ -145,15 +174,18 @@ def evaluate_case(case: Case, settings_base: EstimationSettings | None = None,
     return out
 
 
-def _job(args: tuple[Case, EstimationSettings | None, AccelSettings | None]) -> tuple[str, dict[str, float]]:
+def _job(args: tuple[Case, EstimationSettings | None, AccelSettings | None, EstimationSettings | None]
+         ) -> tuple[str, dict[str, float]]:
     return args[0].name, evaluate_case(*args)
 
 
 def run(case_list: list[Case], jobs: int = 2, base: EstimationSettings | None = None,
-        accel: dict[str, AccelSettings] | None = None) -> dict[str, dict[str, float]]:
-    """``accel``: each rig's accelerometer calibration (:func:`accel_calibrations`)."""
-    accel = accel or {}
-    work = [(c, base, accel.get(c.rig.name)) for c in case_list]
+        accel: dict[str, AccelSettings] | None = None,
+        fitted: dict[str, EstimationSettings] | None = None) -> dict[str, dict[str, float]]:
+    """``accel``: each rig's accelerometer calibration (:func:`accel_calibrations`); ``fitted``:
+    each rig's pendulum calibration (:func:`pendulum_calibration`; absent: true parameters)."""
+    accel, fitted = accel or {}, fitted or {}
+    work = [(c, base, accel.get(c.rig.name), fitted.get(c.rig.name)) for c in case_list]
     if jobs <= 1:
         return dict(map(_job, work))
     with ProcessPoolExecutor(max_workers=min(jobs, 2)) as pool:
@@ -223,6 +255,9 @@ def main(argv: list[str] | None = None) -> int:
                          "prints every estimator's and peer's mean RMS per class")
     ap.add_argument("--uncalibrated-accel", action="store_true",
                     help="no accelerometer calibration (adaptive's still fusion then averages its own estimate only)")
+    ap.add_argument("--calibrated", action="store_true",
+                    help="each rig's pendulum, differentiator and Algorithm 3 parameters from `tiltcan calibrate` "
+                         "on a 10 s calibration log (idle vibration) instead of the rig's true ones")
     args = ap.parse_args(argv)
     try:
         seeds = _seeds(args.seeds)
@@ -239,7 +274,12 @@ def main(argv: list[str] | None = None) -> int:
     for name, a in accel.items():
         print(f"rig {name}: tiltcan calibrate --fit accel -> offset_x {a.offset_x:+.4f}, offset_y {a.offset_y:+.4f} m/s^2",
               file=sys.stderr)
-    res = run(case_list, args.jobs, accel=accel)
+    fitted = {r.name: pendulum_calibration(r) for r in rigs} if args.calibrated else {}
+    for name, f in fitted.items():
+        p = f.pendulum
+        print(f"rig {name}: tiltcan calibrate -> damping {p.damping:.5f}, inertia {p.inertia:.6f}, "
+              f"lever {p.lever:.6f}; differentiator window {f.differentiator.window}", file=sys.stderr)
+    res = run(case_list, args.jobs, accel=accel, fitted=fitted)
     if args.lateral:
         print(lateral_table(case_list, res, args.lateral))
         return 0
