@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import gc
 import sys
 from pathlib import Path
 
@@ -161,14 +160,10 @@ def _single(source: str, args: argparse.Namespace, settings) -> int:  # type: ig
         from tiltcan.cli.progress import bar
         from tiltcan.offline.engine import STAGES, process_log_batch
 
-        end_startup()
-        gc.freeze()  # the engine's modules are imported: out of the collector's way while it runs
-        try:
-            with local_copy(source) as src, published(args.output) as dst, \
-                    bar(f"processing {Path(source).name} (stages)", total=STAGES, quiet=args.quiet) as advance:
-                report = process_log_batch(src, dst, settings, progress=advance)
-        finally:
-            gc.unfreeze()  # back to the oldest generation, for callers that go on in this process
+        end_startup()  # the engine's modules are imported: frozen out of the collector's way
+        with local_copy(source) as src, published(args.output) as dst, \
+                bar(f"processing {Path(source).name} (stages)", total=STAGES, quiet=args.quiet) as advance:
+            report = process_log_batch(src, dst, settings, progress=advance)
     if not args.quiet:
         from rich.console import Console
 

@@ -143,10 +143,11 @@ def _preload(engine: str) -> None:
         import tiltcan.estimation.batch  # noqa: F401
         import tiltcan.offline.engine  # noqa: F401
         import tiltcan.offline.writers  # noqa: F401
-        from tiltcan.offline.candump import preload
+        from tiltcan.offline import candump, wirevec
         from tiltcan.wire.table import load_table
 
-        preload()
+        candump.preload()
+        wirevec.preload()
         load_table()
     gc.freeze()
 

@@ -52,6 +52,11 @@ def _word_tables() -> np.ndarray:
     return _WORDS[0]
 
 
+def preload() -> None:
+    """Build the CRC's word tables now (before a process pool forks)."""
+    _word_tables()
+
+
 def crc8(frame_id: int, data: np.ndarray) -> np.ndarray:
     """Profile 1 CRC (data-ID mode BOTH, start 0, no final XOR) of each row's bytes from 1 on."""
     head = _CRC[_CRC[frame_id & 0xFF] ^ ((frame_id >> 8) & 0xFF)]
