@@ -42,26 +42,32 @@ OURS = ("pendulum", "model", "kalman", "adaptive")
 CAL_SEED = 1000  # the calibration logs' seed: none of the library's
 
 
-def accel_calibration(lrig: LibraryRig) -> AccelSettings:
-    """The accelerometer calibration a user would make on this rig: simulate the
-    ``calibration-holds`` log (with the potentiometer), write it, read it back, fit ``accel``."""
+def _calibrated_on(lrig: LibraryRig, scenario: str, seed: int, groups: tuple[str, ...] | None = None,
+                   **simulation: object) -> EstimationSettings:
+    """``tiltcan calibrate`` (``groups``; None: its defaults) on a log of ``scenario`` on this
+    rig with the potentiometer: simulated, written as candump, read back, fitted."""
     import tempfile
 
     from tiltcan.calibration.data import read_segment
-    from tiltcan.calibration.fit import calibrate
+    from tiltcan.calibration.fit import DEFAULT_GROUPS, calibrate
     from tiltcan.sim.logwriter import write_log
     from tiltcan.sim.scenarios import get_scenario
     from tiltcan.sim.simulator import simulate
 
-    spec = get_scenario("calibration-holds")
+    spec = get_scenario(scenario)
     sensors = dataclasses.replace(spec.sensors, pendulum=dataclasses.replace(spec.sensors.pendulum,
                                                                              bits=lrig.encoder_bits))
-    result = simulate(spec, seed=CAL_SEED + RIGS.index(lrig), rig=lrig.rig, sensors=sensors)
+    result = simulate(spec, seed=seed, rig=lrig.rig, sensors=sensors, **simulation)  # type: ignore[arg-type]
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / f"cal-{lrig.name}.log"
         write_log(result, path, truth=False)
-        cal = calibrate([read_segment(path)], EstimationSettings(), groups=("accel",))
-    return cal.settings.accel
+        return calibrate([read_segment(path)], EstimationSettings(), groups=groups or DEFAULT_GROUPS).settings
+
+
+def accel_calibration(lrig: LibraryRig) -> AccelSettings:
+    """The accelerometer calibration a user would make on this rig: ``tiltcan calibrate --fit
+    accel`` on the ``calibration-holds`` log."""
+    return _calibrated_on(lrig, "calibration-holds", CAL_SEED + RIGS.index(lrig), ("accel",)).accel
 
 
 def accel_calibrations(rigs) -> dict[str, AccelSettings]:
@@ -70,25 +76,9 @@ def accel_calibrations(rigs) -> dict[str, AccelSettings]:
 
 def pendulum_calibration(lrig: LibraryRig, vibration: str = "idle") -> EstimationSettings:
     """``tiltcan calibrate`` with its default groups (pendulum, differentiator, alg3) on a 10 s
-    log of the ``calibration`` motion on this rig with the potentiometer, engine idling, as
-    issue 9's acceptance calibrates: what a user's params file would hold."""
-    import tempfile
-
-    from tiltcan.calibration.data import read_segment
-    from tiltcan.calibration.fit import calibrate
-    from tiltcan.sim.logwriter import write_log
-    from tiltcan.sim.scenarios import get_scenario
-    from tiltcan.sim.simulator import simulate
-
-    spec = get_scenario("calibration")
-    sensors = dataclasses.replace(spec.sensors, pendulum=dataclasses.replace(spec.sensors.pendulum,
-                                                                             bits=lrig.encoder_bits))
-    result = simulate(spec, seconds=10.0, vibration=vibration, seed=CAL_SEED + 10 + RIGS.index(lrig),
-                      rig=lrig.rig, sensors=sensors)
-    with tempfile.TemporaryDirectory() as tmp:
-        path = Path(tmp) / f"cal-{lrig.name}.log"
-        write_log(result, path, truth=False)
-        return calibrate([read_segment(path)], EstimationSettings()).settings
+    log of the ``calibration`` motion on this rig, engine idling, as issue 9's acceptance
+    calibrates: what a user's params file would hold."""
+    return _calibrated_on(lrig, "calibration", CAL_SEED + 10 + RIGS.index(lrig), seconds=10.0, vibration=vibration)
 
 
 def rig_settings(result, base: EstimationSettings | None = None) -> EstimationSettings:
