@@ -6,7 +6,13 @@ phi twice. Groups, fitted in this order:
 
 ``pendulum``
     damping, inertia and lever (K, L, J of the gyro-driven pendulum model) on the
-    model's output theta = phi + psi_model (the Kalman filter's measurement);
+    model's output theta = phi + psi_model (the Kalman filter's measurement); when the
+    primary is ``adaptive`` (nonlinear), then refined from there on the model that
+    estimator runs, phi + psi of the nonlinear pendulum (stage ``pendulum-nonlinear``,
+    :mod:`tiltcan.calibration.nonlinear`): fitted on a large resonant swing the linear
+    model's inertia absorbs sin psi ~ psi (light-long: +1.4 % inertia noise-free, and
+    adaptive's TiltAngle on fresh steps 1.07-1.11x that with the true parameters over 10
+    seeds; refined: 0.04 % and docs/estimators.md's table);
 ``differentiator``
     window and prefilter cut-off of Algorithms 1-3 (discrete: a grid search) on
     Algorithm 2's error with the pendulum parameters just fitted;
@@ -35,6 +41,7 @@ from numpy.typing import NDArray
 
 import dataclasses
 
+from tiltcan.calibration import nonlinear
 from tiltcan.calibration.accel import AccelFit, fit_accel
 from tiltcan.calibration.data import CalibrationError, Segment
 from tiltcan.calibration.evaluate import rms_errors, with_values
@@ -161,14 +168,35 @@ def _mse_cost(segs: Sequence[Segment], base: EstimationSettings, keys: Sequence[
     return cost
 
 
+def fits_nonlinear(s: EstimationSettings) -> bool:
+    """The pendulum group is refined on the nonlinear model when the primary runs it."""
+    return s.primary == "adaptive" and s.adaptive.nonlinear
+
+
+def _nonlinear_cost(segs: Sequence[Segment], base: EstimationSettings):
+    """Eq. 23 squared of the adaptive primary's measurement (:mod:`tiltcan.calibration.nonlinear`)
+    for a batch of (damping, inertia, lever)."""
+    drives = [nonlinear.drive(seg, base) for seg in segs]
+
+    def cost(p: NDArray[np.float64]) -> NDArray[np.float64]:
+        pend = [dataclasses.replace(base.pendulum, damping=float(d), inertia=float(i), lever=float(j))
+                for d, i, j in np.atleast_2d(p)]
+        rms = nonlinear.rms_errors(segs, drives, pend)
+        return rms * rms  # eq. 23, squared (module docstring)
+    return cost
+
+
 def _minimise(method: str, segs: Sequence[Segment], base: EstimationSettings,
               spec: Sequence[tuple[str, float, float, float]], start: Sequence[float], name: str,
-              group: str) -> tuple[EstimationSettings, Stage]:
+              group: str, cost: Callable[[NDArray[np.float64]], NDArray[np.float64]] | None = None
+              ) -> tuple[EstimationSettings, Stage]:
+    """Fit ``spec``'s keys on ``name``'s eq. 23 (or on ``cost``, the mean square error of
+    a parameter batch, when given) from ``start``."""
     keys = tuple(s[0] for s in spec)
     lo = np.array([s[1] for s in spec])
     hi = np.array([s[2] for s in spec])
     dp = np.array([s[3] for s in spec])
-    cost = _mse_cost(segs, base, keys, name)
+    cost = cost or _mse_cost(segs, base, keys, name)
     x0 = np.clip(np.asarray(start, dtype=float), lo, hi)
     if method == "newton":
         res = newton_fd(cost, x0, lo, hi, dp=dp, max_iter=40, tol=NEWTON_TOL, xtol=0.05)
@@ -245,6 +273,12 @@ def calibrate(segs: Sequence[Segment], initial: EstimationSettings, method: str 
         p = s.pendulum
         s, stage = _minimise(method, segs, s, _PENDULUM, (p.damping, p.inertia, p.lever), "model", "pendulum")
         cal.stages.append(stage)
+        if fits_nonlinear(s):  # refined on the model the primary runs, from the linear fit
+            p = s.pendulum
+            s, stage = _minimise(method, segs, s, _PENDULUM, (p.damping, p.inertia, p.lever),
+                                 "the adaptive primary's nonlinear model", "pendulum-nonlinear",
+                                 cost=_nonlinear_cost(segs, s))
+            cal.stages.append(stage)
         cal.natural_hz, cal.excitation = resonance_excitation(segs, s.pendulum.inertia)
         if cal.excitation < REFUSE_EXCITATION:
             raise CalibrationError(
