@@ -55,29 +55,48 @@ def test_rigs_differ_from_the_defaults_by_30_percent(rig: str) -> None:
         assert ship == 0.0 or abs(truth[key] / ship - 1.0) >= 0.30, key
 
 
+# calibrate fits the pendulum on the model the configured primary runs: kalman's linear
+# one, or adaptive's nonlinear one (the stage pendulum-nonlinear); each path is checked
+PRIMARIES = ("adaptive", "kalman")
+
+
 @pytest.fixture(scope="module")
-def calibrated(tmp_path_factory: pytest.TempPathFactory) -> dict[tuple[str, str], Path]:
-    """(rig, vibration) -> the params file calibrate wrote from a 10 s log."""
+def calibrated(tmp_path_factory: pytest.TempPathFactory) -> dict[tuple[str, str, str], Path]:
+    """(rig, vibration, primary) -> the params file calibrate wrote from a 10 s log."""
     tmp = tmp_path_factory.mktemp("cal")
     out = {}
     for rig in RIGS:
         for vib in TOLERANCE:
             log = _simulate(tmp / f"{rig}-{vib}{FORMATS[rig]}", rig, "calibration", vib, seed=1, seconds=10.0)
-            params = tmp / f"{rig}-{vib}.toml"
-            assert main(["calibrate", str(log), "-o", str(params), "-q"]) == 0
-            out[(rig, vib)] = params
+            for primary in PRIMARIES:
+                params = tmp / f"{rig}-{vib}-{primary}.toml"
+                argv = ["calibrate", str(log), "-o", str(params), "-q", "--set", f"estimation.primary={primary}"]
+                assert main(argv) == 0
+                out[(rig, vib, primary)] = params
     return out
 
 
 @pytest.mark.slow
+@pytest.mark.parametrize("primary", PRIMARIES)
 @pytest.mark.parametrize("vibration", list(TOLERANCE))
 @pytest.mark.parametrize("rig", RIGS)
-def test_fitted_pendulum_is_within_tolerance_of_the_rig(calibrated, rig: str, vibration: str) -> None:
+def test_fitted_pendulum_is_within_tolerance_of_the_rig(calibrated, rig: str, vibration: str, primary: str) -> None:
     truth = _truth(load_rig(RIGS_DIR / f"{rig}.toml"))
-    fitted = load_settings(params=calibrated[(rig, vibration)]).estimation.pendulum  # accepted as written
+    fitted = load_settings(params=calibrated[(rig, vibration, primary)]).estimation.pendulum  # accepted as written
     for key in KEYS:
         err = getattr(fitted, key) / truth[key] - 1.0
-        assert abs(err) <= TOLERANCE[vibration], f"{rig} {vibration} {key}: {err:+.1%}"
+        assert abs(err) <= TOLERANCE[vibration], f"{rig} {vibration} {primary} {key}: {err:+.1%}"
+
+
+@pytest.mark.slow
+def test_nonlinear_refinement_removes_the_linear_fits_inertia_bias(calibrated) -> None:
+    """light-long's calibration swing is large (zeta 0.058): the linear model's inertia absorbs
+    sin psi ~ psi (+1.4 % noise-free, 2026-12-16); the refinement on adaptive's nonlinear model
+    must land at least five times closer (measured 0.04 %)."""
+    truth = _truth(load_rig(RIGS_DIR / "light-long.toml"))["inertia"]
+    lin, nl = (load_settings(params=calibrated[("light-long", "none", p)]).estimation.pendulum.inertia
+               for p in ("kalman", "adaptive"))
+    assert abs(nl / truth - 1.0) <= 0.2 * abs(lin / truth - 1.0), (lin / truth - 1.0, nl / truth - 1.0)
 
 
 def _true_params(tmp: Path, rig: str) -> Path:
@@ -101,28 +120,18 @@ def _tilt_rms(tmp: Path, log: Path, params: Path, primary: str | None = None) ->
     return s.rms
 
 
-# adaptive (the default primary since issue 10) after the default calibration, measured
-# 2026-12-16: within 10 % on five of these six cases (0.63-1.07x), 1.106x on light-long's
-# steps (0.0410 vs 0.0371 deg; the Kalman primary there 0.068 vs 0.064, 1.069x). The pendulum
-# group is fitted on the linearised model; adaptive runs the nonlinear one. Strict: a fix
-# that makes it pass must remove this mark.
-_ADAPTIVE_GAP = pytest.mark.xfail(strict=True, reason="issue 9 acceptance 1.3 with adaptive: light-long steps "
-                                  "1.106x the true parameters' RMS (limit 1.10); pendulum fit is on the linear model")
-
-
 @pytest.mark.slow
-@pytest.mark.parametrize("rig, primary", [(r, p) for p in ("adaptive", "kalman") for r in RIGS
-                                          if (r, p) != ("light-long", "adaptive")]
-                         + [pytest.param("light-long", "adaptive", marks=_ADAPTIVE_GAP)])
+@pytest.mark.parametrize("primary", PRIMARIES)
+@pytest.mark.parametrize("rig", RIGS)
 def test_tilt_after_calibration_is_within_10_percent_of_the_true_parameters(calibrated, tmp_path, rig: str,
                                                                             primary: str) -> None:
     """Fresh scenarios (other motions and seeds than the calibration log): TiltAngle's RMS
-    with the idle-vibration calibration vs with the rig's exact parameters; for the default
-    primary (adaptive) and for the Kalman filter."""
+    with the idle-vibration calibration vs with the rig's exact parameters; for adaptive (issue
+    10's primary) and for the Kalman filter, each calibrated with that primary."""
     true = _true_params(tmp_path, rig)
     for scenario, vib, seed in (("sigmoid-idle", "idle", 11), ("steps", "idle", 12)):
         log = _simulate(tmp_path / f"{rig}-{scenario}.log", rig, scenario, vib, seed, seconds=8.0)
-        cal = _tilt_rms(tmp_path, log, calibrated[(rig, "idle")], primary)
+        cal = _tilt_rms(tmp_path, log, calibrated[(rig, "idle", primary)], primary)
         ref = _tilt_rms(tmp_path, log, true, primary)
         print(f"{rig} {scenario}: TiltAngle RMS calibrated {cal:.4f}, true {ref:.4f} deg")
         assert cal <= 1.10 * ref, f"{rig} {scenario}: TiltAngle RMS {cal:.4f} vs {ref:.4f} deg with the truth"
@@ -132,7 +141,7 @@ def test_params_file_records_provenance(calibrated) -> None:
     import hashlib
     import tomllib
 
-    params = calibrated[("stiff-low", "none")]
+    params = calibrated[("stiff-low", "none", "kalman")]
     doc = tomllib.loads(params.read_text())
     meta = doc["meta"]
     log = params.parent / "stiff-low-none.blf"

@@ -12,7 +12,7 @@ phi twice. Groups, fitted in this order:
     :mod:`tiltcan.calibration.nonlinear`): fitted on a large resonant swing the linear
     model's inertia absorbs sin psi ~ psi (light-long: +1.4 % inertia noise-free, and
     adaptive's TiltAngle on fresh steps 1.07-1.11x that with the true parameters over 10
-    seeds; refined: 0.04 % and docs/estimators.md's table);
+    seeds; refined: 0.04 %, and 0.92-0.96x over the same seeds);
 ``differentiator``
     window and prefilter cut-off of Algorithms 1-3 (discrete: a grid search) on
     Algorithm 2's error with the pendulum parameters just fitted;
