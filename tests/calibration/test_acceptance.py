@@ -158,21 +158,27 @@ AGREE = 1e-3  # Newton and scipy: fitted parameters and eq. 23 within 0.1 % (mea
 
 
 @pytest.mark.slow
-def test_newton_and_scipy_reach_the_same_minimum(tmp_path) -> None:
-    """Acceptance 2 on a real calibration: the same log, both methods, from the defaults."""
+@pytest.mark.parametrize("primary", PRIMARIES)
+def test_newton_and_scipy_reach_the_same_minimum(tmp_path, primary: str) -> None:
+    """Acceptance 2 on a real calibration: the same log, both methods, from the defaults; with
+    adaptive, on its nonlinear refinement (measured on 3 rigs x 2 vibrations: parameters within
+    1.6e-4, eq. 23 within 7e-6)."""
     from tiltcan.calibration.data import read_segment
     from tiltcan.calibration.fit import calibrate
     from tiltcan.estimation.settings import EstimationSettings
 
     log = _simulate(tmp_path / "hd.log", "heavy-damped", "calibration", "none", seed=1, seconds=10.0)
     seg = read_segment(log)
-    a = calibrate([seg], EstimationSettings(), "newton", ["pendulum"])
-    b = calibrate([seg], EstimationSettings(), "scipy", ["pendulum"])
-    assert a.stages[0].result.converged and b.stages[0].result.converged
+    start = EstimationSettings(primary=primary)
+    a = calibrate([seg], start, "newton", ["pendulum"])
+    b = calibrate([seg], start, "scipy", ["pendulum"])
+    last = "pendulum-nonlinear" if primary == "adaptive" else "pendulum"
+    assert a.stages[-1].group == b.stages[-1].group == last
+    assert all(s.result.converged for s in (*a.stages, *b.stages))
     for key in KEYS:
         va, vb = getattr(a.settings.pendulum, key), getattr(b.settings.pendulum, key)
         assert abs(va / vb - 1.0) <= AGREE, key
-    assert abs(a.stages[0].after / b.stages[0].after - 1.0) <= AGREE
+    assert abs(a.stages[-1].after / b.stages[-1].after - 1.0) <= AGREE
 
 
 @pytest.mark.slow
