@@ -31,28 +31,35 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--runs", type=int, default=3)
     ap.add_argument("--method", default="newton", choices=("newton", "scipy"))
+    ap.add_argument("--primary", action="append", choices=("kalman", "adaptive"),
+                    help="estimation.primary to calibrate for (repeatable; default both: adaptive adds "
+                         "the pendulum-nonlinear stage)")
     args = ap.parse_args(argv)
+    worst = 0.0
     with tempfile.TemporaryDirectory() as tmp:
         log = Path(tmp) / "cal1k.log"
         result = simulate("calibration", 10.0, "idle", 1, sensors=SCENARIOS["bench"].sensors)
         summary = write_log(result, log, truth=False)
-        walls, cpus = [], []
-        for i in range(args.runs):
-            c0, t0 = time.process_time(), time.perf_counter()
-            rc = tiltcan(["calibrate", str(log), "-o", str(Path(tmp) / f"p{i}.toml"), "--method", args.method, "-q"])
-            walls.append(time.perf_counter() - t0)
-            cpus.append(time.process_time() - c0)
-            if rc != 0:
-                print(f"calibrate failed (exit {rc})")
-                return 1
-    med, cpu = statistics.median(walls), statistics.median(cpus)
-    # the host is shared: CPU time is the figure other processes do not inflate
-    verdict = "meets target" if cpu <= TARGET_S else ("within bound" if cpu <= BOUND_S else "OVER BOUND")
-    print(f"calibrate --method {args.method}: 10 s log, {summary.total} frames (3 sensors + pot at 1 kHz), "
-          f"median of {args.runs} runs: {cpu:.2f} s CPU, {med:.2f} s wall (min {min(walls):.2f}, max "
-          f"{max(walls):.2f}); target {TARGET_S:g} s, bound {BOUND_S:g} s (on CPU time): {verdict}")
-    return 0 if cpu <= BOUND_S else 1
-
+        for primary in args.primary or ("kalman", "adaptive"):
+            walls, cpus = [], []
+            for i in range(args.runs):
+                c0, t0 = time.process_time(), time.perf_counter()
+                rc = tiltcan(["calibrate", str(log), "-o", str(Path(tmp) / f"p{i}.toml"), "--method", args.method,
+                              "--set", f"estimation.primary={primary}", "-q"])
+                walls.append(time.perf_counter() - t0)
+                cpus.append(time.process_time() - c0)
+                if rc != 0:
+                    print(f"calibrate failed (exit {rc})")
+                    return 1
+            med, cpu = statistics.median(walls), statistics.median(cpus)
+            worst = max(worst, cpu)
+            # the host is shared: CPU time is the figure other processes do not inflate
+            verdict = "meets target" if cpu <= TARGET_S else ("within bound" if cpu <= BOUND_S else "OVER BOUND")
+            print(f"calibrate --method {args.method}, primary {primary}: 10 s log, {summary.total} frames (3 sensors "
+                  f"+ pot at 1 kHz), median of {args.runs} runs: {cpu:.2f} s CPU, {med:.2f} s wall (min "
+                  f"{min(walls):.2f}, max {max(walls):.2f}); target {TARGET_S:g} s, bound {BOUND_S:g} s (on CPU "
+                  f"time): {verdict}")
+    return 0 if worst <= BOUND_S else 1
 
 if __name__ == "__main__":
     raise SystemExit(main())
