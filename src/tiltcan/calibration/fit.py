@@ -265,26 +265,28 @@ def calibrate(segs: Sequence[Segment], initial: EstimationSettings, method: str 
         raise CalibrationError(f"--fit: unknown group {unknown[0]!r} (choose from: {', '.join(GROUPS)})")
     check_observable(segs)
     cal = Calibration(initial, initial, method)
-    before = rms_errors(segs, [initial], REPORTED)[0]
-    cal.rms_before = dict(zip(REPORTED, map(float, before)))
+    reported = REPORTED + (("adaptive",) if initial.primary == "adaptive" else ())  # nan unless primary
+    before = rms_errors(segs, [initial], reported)[0]
+    cal.rms_before = dict(zip(reported, map(float, before)))
     s = initial
     if "pendulum" in groups:
         stage_started("pendulum")
         p = s.pendulum
         s, stage = _minimise(method, segs, s, _PENDULUM, (p.damping, p.inertia, p.lever), "model", "pendulum")
         cal.stages.append(stage)
-        if fits_nonlinear(s):  # refined on the model the primary runs, from the linear fit
-            p = s.pendulum
-            s, stage = _minimise(method, segs, s, _PENDULUM, (p.damping, p.inertia, p.lever),
-                                 "the adaptive primary's nonlinear model", "pendulum-nonlinear",
-                                 cost=_nonlinear_cost(segs, s))
-            cal.stages.append(stage)
         cal.natural_hz, cal.excitation = resonance_excitation(segs, s.pendulum.inertia)
         if cal.excitation < REFUSE_EXCITATION:
             raise CalibrationError(
                 f"too little motion near the pendulum's resonance to identify inertia and lever (f_n "
                 f"{cal.natural_hz:.2f} Hz; {cal.excitation:.1%} of the tilt rate's power below 2 f_n lies in "
                 f"0.5-2 f_n, need {REFUSE_EXCITATION:.0%}); {MOTION_HINT}")
+        if fits_nonlinear(s):  # refined on the model the primary runs, from the linear fit
+            p = s.pendulum
+            s, stage = _minimise(method, segs, s, _PENDULUM, (p.damping, p.inertia, p.lever),
+                                 "the adaptive primary's nonlinear model", "pendulum-nonlinear",
+                                 cost=_nonlinear_cost(segs, s))
+            cal.stages.append(stage)
+            cal.natural_hz, cal.excitation = resonance_excitation(segs, s.pendulum.inertia)
     if "differentiator" in groups:
         stage_started("differentiator")
         s, stage = _grid_differentiator(segs, s)
@@ -311,6 +313,6 @@ def calibrate(segs: Sequence[Segment], initial: EstimationSettings, method: str 
         cal.stages.append(Stage("accel", ("accel.offset_x", "accel.offset_y"), fit.rms_before_deg,
                                 fit.rms_after_deg, None, fit.windows))
     cal.settings = s
-    after = rms_errors(segs, [s], REPORTED)[0]
-    cal.rms_after = dict(zip(REPORTED, map(float, after)))
+    after = rms_errors(segs, [s], reported)[0]
+    cal.rms_after = dict(zip(reported, map(float, after)))
     return cal

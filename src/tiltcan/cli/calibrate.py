@@ -87,7 +87,7 @@ def _summary(cal: Any, out: Path) -> None:
     print(f"calibrate ({cal.method}, {cal.iterations} iterations, {cal.evaluations} evaluations) -> {out}",
           file=sys.stderr)
     for s in cal.stages:
-        print(f"  {s.group:<15} eq. 23 RMS {s.before:.4f} -> {s.after:.4f} deg", file=sys.stderr)
+        print(f"  {s.group:<18} eq. 23 RMS {s.before:.4f} -> {s.after:.4f} deg", file=sys.stderr)
     names = " ".join(f"{k} {cal.rms_before[k]:.3f}->{cal.rms_after[k]:.3f}" for k in cal.rms_after)
     print(f"  RMS per estimator, deg: {names}", file=sys.stderr)
 
