@@ -173,7 +173,8 @@ def fits_nonlinear(s: EstimationSettings) -> bool:
     return s.primary == "adaptive" and s.adaptive.nonlinear
 
 
-def _nonlinear_cost(segs: Sequence[Segment], base: EstimationSettings):
+def _nonlinear_cost(segs: Sequence[Segment], base: EstimationSettings
+                    ) -> Callable[[NDArray[np.float64]], NDArray[np.float64]]:
     """Eq. 23 squared of the adaptive primary's measurement (:mod:`tiltcan.calibration.nonlinear`)
     for a batch of (damping, inertia, lever)."""
     drives = [nonlinear.drive(seg, base) for seg in segs]
