@@ -26,17 +26,23 @@ from tiltcan.estimation.batch.adaptive_fast import applies, run_fast
 from tiltcan.estimation.batch.inputs import ACCEL, GYRO, PENDULUM
 from tiltcan.estimation.settings import EstimationSettings
 
+try:  # compiled at install (hatch_build.py); where it is not, adaptive_fast's loop
+    from tiltcan.estimation.batch._adaptive_kernel import run_kernel
+except ImportError:
+    run_kernel = None
+
 Array = NDArray[np.float64]
 
 
 def adaptive_angles(settings: EstimationSettings, kind: NDArray[np.int8], t: Array, a: Array, b: Array,
-                    reads: NDArray[np.int64] | None = None, fast: bool = True) -> Array:
+                    reads: NDArray[np.int64] | None = None, fast: bool = True, compiled: bool = True) -> Array:
     """``AdaptiveTilt.angle`` (deg, before any mounting offset) after used samples ``reads``
     (sorted positions into ``kind``/``t``/``a``/``b``; all of them if None).
 
     ``kind[i]``: PENDULUM, GYRO or ACCEL of used sample ``i`` in feed order; ``a[i]`` its phi
     (deg), rate (deg/s) or AccelX, ``b[i]`` AccelY (m/s^2). ``fast``: the hot path in locals
-    (``adaptive_fast.py``) where it applies; False: the streaming methods per sample."""
+    (compiled: ``_adaptive_kernel.pyx``, where built and ``compiled``; else ``adaptive_fast.py``)
+    where it applies; False: the streaming methods per sample."""
     est = AdaptiveTilt(settings.adaptive, settings.pendulum, settings.still, settings.accel)
     at = np.arange(kind.size, dtype=np.int64) if reads is None else np.asarray(reads, dtype=np.int64)
     before = est.angle  # what a read before any sample gives
@@ -44,12 +50,15 @@ def adaptive_angles(settings: EstimationSettings, kind: NDArray[np.int8], t: Arr
     pos = np.cumsum(keep) - 1  # per sample: the last kept one at or before it (-1: none)
     stops = sorted_unique(pos[at][pos[at] >= 0])
     k, t, a, b = kind[keep], t[keep], a[keep], b[keep]
-    ks, ts, xs, ys = k.tolist(), t.tolist(), a.tolist(), b.tolist()
-    if fast and applies(est):
-        got = run_fast(est, ks, ts, xs, ys, (stops + 1).tolist(), settings.gap_s)
+    if fast and compiled and run_kernel is not None and applies(est):
+        values = np.empty(stops.size)
+        run_kernel(est, np.ascontiguousarray(k, dtype=np.int8), np.ascontiguousarray(t, dtype=np.float64),
+                   np.ascontiguousarray(a, dtype=np.float64), np.ascontiguousarray(b, dtype=np.float64),
+                   (stops + 1).astype(np.int64), settings.gap_s, values)
     else:
-        got = _run(est, ks, ts, xs, ys, (stops + 1).tolist(), settings.gap_s)
-    values = np.asarray(got, dtype=np.float64)
+        ks, ts, xs, ys = k.tolist(), t.tolist(), a.tolist(), b.tolist()
+        run = run_fast if fast and applies(est) else _run
+        values = np.asarray(run(est, ks, ts, xs, ys, (stops + 1).tolist(), settings.gap_s), dtype=np.float64)
     out = np.full(at.size, before)
     if at.size:
         p = pos[at]

@@ -1,0 +1,81 @@
+"""Build hook: compiles the adaptive estimator's batch kernel (Cython) into the wheel.
+
+``src/tiltcan/estimation/batch/_adaptive_kernel.pyx`` is the hot loop of the adaptive
+primary's batch twin (``tiltcan process``); without it the same loop runs in pure Python
+(adaptive_fast.py), bit-identical and about 5x slower. A machine without a C compiler still
+installs: the hook warns and the wheel stays pure Python. ``TILTCAN_REQUIRE_KERNEL=1``
+makes a failed build an error instead (.ci/run sets it).
+
+Editable installs (``pip install -e``, what ``make venv`` does) get the module next to its
+source, where the editable path finds it (ignored by git); wheels get it force-included.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import sysconfig
+import tempfile
+from pathlib import Path
+from typing import Any
+
+from hatchling.builders.hooks.plugin.interface import BuildHookInterface
+
+ROOT = Path(__file__).resolve().parent
+PACKAGE_DIR = "tiltcan/estimation/batch"
+NAME = "tiltcan.estimation.batch._adaptive_kernel"
+SOURCE = ROOT / "src" / PACKAGE_DIR / "_adaptive_kernel.pyx"
+# no fused multiply-add: every operation rounds as CPython's float arithmetic does
+CFLAGS = ["-O2", "-ffp-contract=off", "-fno-fast-math"]
+
+
+def _compile(build_dir: Path) -> Path:
+    """The extension module built from SOURCE in ``build_dir``; its path."""
+    from Cython.Build import cythonize
+    from setuptools import Distribution, Extension
+    from setuptools.command.build_ext import build_ext
+
+    ext = Extension(NAME, [str(SOURCE)], extra_compile_args=CFLAGS)
+    modules = cythonize([ext], build_dir=str(build_dir / "c"), quiet=True, language_level=3)
+    cmd = build_ext(Distribution({"ext_modules": modules}))
+    cmd.build_lib, cmd.build_temp = str(build_dir / "lib"), str(build_dir / "tmp")
+    cmd.ensure_finalized()
+    cmd.run()
+    return Path(cmd.get_ext_fullpath(NAME))
+
+
+def _failures() -> tuple[type[BaseException], ...]:
+    """What a missing or failing toolchain raises (and nothing else: a bug in this hook is an error)."""
+    failures: list[type[BaseException]] = [ImportError, OSError]
+    try:
+        from Cython.Compiler.Errors import CompileError
+        from setuptools.errors import BaseError, CCompilerError
+    except ImportError:
+        return tuple(failures)
+    return (*failures, CompileError, BaseError, CCompilerError)
+
+
+class KernelBuildHook(BuildHookInterface):
+    PLUGIN_NAME = "custom"
+
+    def initialize(self, version: str, build_data: dict[str, Any]) -> None:
+        if self.target_name != "wheel":
+            return
+        tmp = Path(tempfile.mkdtemp(prefix="tiltcan-kernel-"))
+        try:
+            built = _compile(tmp)
+        except _failures() as exc:  # no compiler or no Cython: the pure-Python loop stays correct
+            if os.environ.get("TILTCAN_REQUIRE_KERNEL") == "1":
+                raise RuntimeError(f"building {SOURCE.name} failed: {exc}") from exc
+            self.app.display_warning(f"tiltcan: {SOURCE.name} not compiled ({exc}); the pure-Python loop is used")
+            shutil.rmtree(tmp, ignore_errors=True)
+            return
+        target = f"{PACKAGE_DIR}/{built.name}"
+        if version == "editable":
+            shutil.copy2(built, ROOT / "src" / target)
+            shutil.rmtree(tmp, ignore_errors=True)
+        else:
+            build_data["force_include"][str(built)] = target
+        build_data["pure_python"] = False
+        build_data["infer_tag"] = True
+        self.app.display_info(f"tiltcan: compiled {target} ({sysconfig.get_platform()})")
