@@ -24,7 +24,7 @@ from physics import run_bank  # noqa: E402
 from tiltcan.estimation import EstimationSettings, EstimatorBank  # noqa: E402
 from tiltcan.estimation.settings import Alg3Settings, PendulumSettings  # noqa: E402
 
-NAMES = ("accel", "pendulum", "alg1", "alg2", "alg3", "model", "kalman")
+NAMES = ("accel", "pendulum", "alg1", "alg2", "alg3", "model", "kalman", "adaptive")  # adaptive: the primary
 
 
 def rig_settings(result, base: EstimationSettings | None = None, **kalman) -> EstimationSettings:
@@ -44,7 +44,7 @@ def rig_settings(result, base: EstimationSettings | None = None, **kalman) -> Es
 
 def errors(result, settings: EstimationSettings, skip: float = 1.0, every: float = 0.01):
     bank = EstimatorBank(settings)
-    t, r = run_bank(bank, result, names=NAMES[:-1] + ("kalman",), every=every)
+    t, r = run_bank(bank, result, names=NAMES, every=every)
     truth = result.truth_at(t)
     sel = t > skip
     out = {}

@@ -193,7 +193,7 @@ class StillSettings:
 
 @dataclass(frozen=True)
 class EstimationSettings:
-    primary: str = setting("kalman", choices=ESTIMATORS, doc="estimator sent as TiltAngle")
+    primary: str = setting("adaptive", choices=ESTIMATORS, doc="estimator sent as TiltAngle")
     gap_s: float = setting(
         0.05, unit="s", min=0.001, max=60.0,
         doc="a sample later than this after the previous one of the same input restarts that "
