@@ -16,15 +16,15 @@ from ..vcan import canenv
 from ..vcan.conftest import open_env
 
 REPO = canenv.REPO
-INSTALL_INPUTS = ("pyproject.toml", "src", "dbc", "config")
+INSTALL_INPUTS = ("pyproject.toml", "hatch_build.py", "src", "dbc", "config")
 
 
 def _tree_hash() -> str:
     h = hashlib.sha256()
     for top in INSTALL_INPUTS:
         p = REPO / top
-        files = [p] if p.is_file() else sorted(f for f in p.rglob("*") if f.is_file()
-                                                and "__pycache__" not in f.parts)
+        files = [p] if p.is_file() else sorted(f for f in p.rglob("*") if f.is_file()  # sources, not builds
+                                                and "__pycache__" not in f.parts and f.suffix != ".so")
         for f in files:
             h.update(str(f.relative_to(REPO)).encode())
             h.update(f.read_bytes())
