@@ -2,7 +2,7 @@
 
 ``src/tiltcan/estimation/batch/_adaptive_kernel.pyx`` is the hot loop of the adaptive
 primary's batch twin (``tiltcan process``); without it the same loop runs in pure Python
-(adaptive_fast.py), bit-identical and about 5x slower. A machine without a C compiler still
+(adaptive_fast.py), bit-identical and 4-8x slower. A machine without a C compiler still
 installs: the hook warns and the wheel stays pure Python. ``TILTCAN_REQUIRE_KERNEL=1``
 makes a failed build an error instead (.ci/run sets it).
 
@@ -26,7 +26,8 @@ PACKAGE_DIR = "tiltcan/estimation/batch"
 NAME = "tiltcan.estimation.batch._adaptive_kernel"
 SOURCE = ROOT / "src" / PACKAGE_DIR / "_adaptive_kernel.pyx"
 # no fused multiply-add: every operation rounds as CPython's float arithmetic does
-CFLAGS = ["-O2", "-ffp-contract=off", "-fno-fast-math"]
+# and sin/cos the libm calls math.sin/math.cos make (GCC would otherwise merge a pair into sincos)
+CFLAGS = ["-O2", "-ffp-contract=off", "-fno-fast-math", "-fno-builtin-sin", "-fno-builtin-cos"]
 
 
 def _compile(build_dir: Path) -> Path:
@@ -58,24 +59,32 @@ def _failures() -> tuple[type[BaseException], ...]:
 class KernelBuildHook(BuildHookInterface):
     PLUGIN_NAME = "custom"
 
+    _tmp: Path | None = None
+
     def initialize(self, version: str, build_data: dict[str, Any]) -> None:
         if self.target_name != "wheel":
             return
-        tmp = Path(tempfile.mkdtemp(prefix="tiltcan-kernel-"))
+        if version == "editable":  # an old build next to the source must not outlive a failed rebuild
+            for stale in (ROOT / "src" / PACKAGE_DIR).glob("_adaptive_kernel.*.so"):
+                stale.unlink()
+        self._tmp = tmp = Path(tempfile.mkdtemp(prefix="tiltcan-kernel-"))
         try:
             built = _compile(tmp)
         except _failures() as exc:  # no compiler or no Cython: the pure-Python loop stays correct
+            shutil.rmtree(tmp, ignore_errors=True)
             if os.environ.get("TILTCAN_REQUIRE_KERNEL") == "1":
                 raise RuntimeError(f"building {SOURCE.name} failed: {exc}") from exc
             self.app.display_warning(f"tiltcan: {SOURCE.name} not compiled ({exc}); the pure-Python loop is used")
-            shutil.rmtree(tmp, ignore_errors=True)
             return
         target = f"{PACKAGE_DIR}/{built.name}"
         if version == "editable":
             shutil.copy2(built, ROOT / "src" / target)
-            shutil.rmtree(tmp, ignore_errors=True)
         else:
-            build_data["force_include"][str(built)] = target
+            build_data["force_include"][str(built)] = target  # read when the wheel is written
         build_data["pure_python"] = False
         build_data["infer_tag"] = True
         self.app.display_info(f"tiltcan: compiled {target} ({sysconfig.get_platform()})")
+
+    def finalize(self, version: str, build_data: dict[str, Any], artifact_path: str) -> None:
+        if self._tmp is not None:  # the wheel is written: the build directory is no longer read
+            shutil.rmtree(self._tmp, ignore_errors=True)

@@ -154,6 +154,25 @@ def test_params_file_records_provenance(calibrated) -> None:
     assert meta["tiltcan_version"] and meta["date"]
 
 
+def test_params_file_reports_the_cost_of_the_model_adaptive_runs(calibrated) -> None:
+    """With adaptive as the primary, [meta]'s eq. 23 is that of its nonlinear model, and the
+    cost after is what the parameters as written score on the log."""
+    import tomllib
+
+    from tiltcan.calibration import nonlinear
+    from tiltcan.calibration.data import read_segment
+
+    params = calibrated[("stiff-low", "none", "adaptive")]
+    meta = tomllib.loads(params.read_text())["meta"]
+    assert meta["cost_model"].startswith("nonlinear")
+    assert [st["group"] for st in meta["stages"]][:2] == ["pendulum", "pendulum-nonlinear"]
+    written = load_settings(params=params).estimation
+    seg = read_segment(params.parent / "stiff-low-none.blf")
+    (scored,) = nonlinear.rms_errors([seg], [nonlinear.drive(seg, written)], [written.pendulum], written.mount_offset)
+    assert meta["cost_after_deg"] == pytest.approx(float(scored), rel=1e-9)
+    assert meta["cost_after_deg"] < meta["cost_before_deg"]
+
+
 AGREE = 1e-3  # Newton and scipy: fitted parameters and eq. 23 within 0.1 % (measured <= 0.03 %)
 
 

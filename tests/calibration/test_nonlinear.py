@@ -50,3 +50,21 @@ def test_measurement_is_the_potentiometer_at_the_steady_swing(bias: float) -> No
                                              PendulumSettings(damping=1.2 * k, inertia=0.01, lever=0.0)])
     assert far[0] < 1e-9 and far[1] == pytest.approx(abs(math.degrees(math.asin(1.2 * k * math.radians(u))) - psi),
                                                      rel=1e-6)
+
+
+def test_the_mounting_offset_is_subtracted_as_from_every_output() -> None:
+    """An encoder mounted 2 deg off, with ``estimation.mount_offset = 2`` (what ``calibrate
+    --zero`` writes): eq. 23 is what it is with the encoder mounted true (no lever, so the
+    model does not see phi's offset)."""
+    k, u, off = 0.05, 30.0, 2.0
+    psi = math.degrees(math.asin(k * math.radians(u)))
+    pot_t = np.arange(0.0, 5.0, 0.01)
+    gyro_t = np.arange(0.0, 5.0, 0.001)
+    pend = [PendulumSettings(damping=k, inertia=0.01, lever=0.0), PendulumSettings(damping=1.2 * k, inertia=0.01,
+                                                                                    lever=0.0)]
+    true = _segment(pot_t, u * pot_t, pot_t, u * pot_t - psi, gyro_t, np.full(gyro_t.size, u))
+    shifted = _segment(pot_t, u * pot_t, pot_t, u * pot_t - psi + off, gyro_t, np.full(gyro_t.size, u))
+    want = nonlinear.rms_errors([true], [nonlinear.drive(true, EstimationSettings())], pend)
+    d = nonlinear.drive(shifted, EstimationSettings())
+    assert nonlinear.rms_errors([shifted], [d], pend, mount_offset=off) == pytest.approx(want, abs=1e-9)
+    assert nonlinear.rms_errors([shifted], [d], pend)[0] == pytest.approx(off, rel=1e-6)  # not subtracted: off

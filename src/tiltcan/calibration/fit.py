@@ -125,6 +125,9 @@ class Calibration:
     natural_hz: float = float("nan")
     excitation: float = float("nan")  # see resonance_excitation
     accel: AccelFit | None = None
+    # eq. 23 of the model the primary runs, at the initial and at the fitted parameters, when that is
+    # not the first stage's (adaptive's nonlinear model): what [meta] cost_before/after_deg report
+    primary_cost: tuple[str, float, float] | None = None
 
     @property
     def iterations(self) -> int:
@@ -182,7 +185,7 @@ def _nonlinear_cost(segs: Sequence[Segment], base: EstimationSettings
     def cost(p: NDArray[np.float64]) -> NDArray[np.float64]:
         pend = [dataclasses.replace(base.pendulum, damping=float(d), inertia=float(i), lever=float(j))
                 for d, i, j in np.atleast_2d(p)]
-        rms = nonlinear.rms_errors(segs, drives, pend)
+        rms = nonlinear.rms_errors(segs, drives, pend, base.mount_offset)
         return rms * rms  # eq. 23, squared (module docstring)
     return cost
 
@@ -282,11 +285,13 @@ def calibrate(segs: Sequence[Segment], initial: EstimationSettings, method: str 
                 f"{cal.natural_hz:.2f} Hz; {cal.excitation:.1%} of the tilt rate's power below 2 f_n lies in "
                 f"0.5-2 f_n, need {REFUSE_EXCITATION:.0%}); {MOTION_HINT}")
         if fits_nonlinear(s):  # refined on the model the primary runs, from the linear fit
-            p = s.pendulum
+            p, q = s.pendulum, initial.pendulum
+            cost = _nonlinear_cost(segs, s)
             s, stage = _minimise(method, segs, s, _PENDULUM, (p.damping, p.inertia, p.lever),
-                                 "the adaptive primary's nonlinear model", "pendulum-nonlinear",
-                                 cost=_nonlinear_cost(segs, s))
+                                 "the adaptive primary's nonlinear model", "pendulum-nonlinear", cost=cost)
             cal.stages.append(stage)
+            start = float(np.sqrt(cost(np.array([q.damping, q.inertia, q.lever]))[0]))
+            cal.primary_cost = ("nonlinear pendulum model (adaptive)", start, stage.after)
             cal.natural_hz, cal.excitation = resonance_excitation(segs, s.pendulum.inertia)
     if "differentiator" in groups:
         stage_started("differentiator")

@@ -116,9 +116,11 @@ def measurement(d: Drive, pendulum: PendulumSettings) -> Array:
 
 
 def rms_errors(segs: Sequence[Segment], drives: Sequence[Drive], pendulums: Sequence[PendulumSettings],
-               min_coverage: float = 0.9) -> Array:
+               mount_offset: float = 0.0, min_coverage: float = 0.9) -> Array:
     """Eq. 23 for the measurement per pendulum setting, over every log's scored samples
-    (:func:`~tiltcan.calibration.evaluate.scored`), shape (m,); +inf below ``min_coverage``."""
+    (:func:`~tiltcan.calibration.evaluate.scored`), shape (m,); +inf below ``min_coverage``.
+    ``mount_offset`` (deg) is subtracted from the measurement, as from every output angle
+    (``estimation.mount_offset``; the linear stage's batch twins do the same)."""
     sq = np.zeros(len(pendulums))
     count = np.zeros(len(pendulums))
     total = 0
@@ -126,7 +128,7 @@ def rms_errors(segs: Sequence[Segment], drives: Sequence[Drive], pendulums: Sequ
         keep = scored(seg)
         total += int(keep.sum())
         for i, p in enumerate(pendulums):
-            err = measurement(d, p)[keep] - seg.pot[keep]
+            err = (measurement(d, p)[keep] - mount_offset) - seg.pot[keep]
             ok = np.isfinite(err)
             sq[i] += float(np.sum(err[ok] ** 2))
             count[i] += int(ok.sum())

@@ -66,8 +66,10 @@ def params_document(cal: Calibration, segs: Sequence[Segment], groups: Sequence[
         "evaluations": cal.evaluations,
         "fitted": list(groups),
         "cost": "eq. 23: RMS(theta_est - PotAngle), deg, after the first second of each log",
-        "cost_before_deg": first.before if first else 0.0,
-        "cost_after_deg": first.after if first else 0.0,
+        # of the model the primary runs: the first stage's, or adaptive's nonlinear one
+        "cost_model": cal.primary_cost[0] if cal.primary_cost else (first.group if first else ""),
+        "cost_before_deg": cal.primary_cost[1] if cal.primary_cost else (first.before if first else 0.0),
+        "cost_after_deg": cal.primary_cost[2] if cal.primary_cost else (first.after if first else 0.0),
         "verdict": verdict(cal),
         "natural_frequency_hz": cal.natural_hz,
         "resonance_excitation": cal.excitation,

@@ -2,8 +2,8 @@
 """``adaptive_fast.run_fast`` compiled: the same usual cases in C doubles, the same hand-overs.
 
 Built at install by hatch_build.py (Cython, ``-ffp-contract=off`` so that no multiply-add is
-fused: every operation rounds as CPython's float does, and sin/cos are the same libm calls
-math.sin/math.cos make). Where the kernel is not built, adaptive_fast.run_fast is used; the
+fused: every operation rounds as CPython's float does; ``-fno-builtin-sin -fno-builtin-cos``
+so that sin and cos stay the libm calls math.sin/math.cos make, not merged into sincos). Where the kernel is not built, adaptive_fast.run_fast is used; the
 two and the streaming methods are held bit-identical by tests/estimation/test_adaptive_batch.py.
 
 The usual cases (a gyro sample inside a block of a running filter, a pendulum sample between
@@ -71,7 +71,7 @@ cdef void _load(object est, State* s) except *:
 cdef void _store(object est, State* s) except *:
     """What the usual cases change (the sums go back into the still fusion's lists, in place)."""
     nm, sf = est.nmodel, est.still
-    phi = s.phi  # one float object: the trig test sees it as the encoder angle cos/sin belong to
+    cdef object phi = s.phi  # one float object: the trig test sees it as the encoder angle cos/sin belong to
     est._gt, est._gv, est._acc, est._acc_dt, est._phi = s.gt, s.gv, s.acc, s.acc_dt, phi
     nm.psi, nm._p, nm._u, nm._t = s.psi, s.p, s.u, s.nt
     nm._trig = (phi if s.trig_ok else None, s.cphi, s.sphi)
