@@ -71,3 +71,28 @@ def test_bank_offers_adaptive_as_an_estimator_and_a_primary():
             bank.on_pendulum(t + 0.0002, 5.0)
     # still, pendulum at 5 deg: the estimate is 5 deg (the model's psi is 0 at rest)
     assert abs(bank.estimates().value("adaptive") - 5.0) < 1e-6
+
+
+def _hold(bank: EstimatorBank, t0: float, seconds: float, angle: float, rate: float) -> float:
+    """Feed a still hold at ``angle`` (gyro reading ``rate``: its bias) at 1 kHz; the time after."""
+    for k in range(int(seconds * 1000)):
+        t = t0 + k * 0.001
+        bank.on_gyro(t, rate)
+        if k % 2:
+            bank.on_pendulum(t + 0.0002, angle)
+    return t0 + seconds
+
+
+def test_a_gap_restarts_the_filter_even_out_of_stillness():
+    """Still at 20 deg with a 0.4 deg/s gyro bias, then the inputs stop for 0.5 s and come back
+    still at 5 deg with no bias (another log replayed; a re-powered sensor): TiltAngle must not
+    carry the still estimate or its confidence across the gap. Before the fix the still exit
+    state re-seeded the filter at 20 deg with its small variance (and the bias kept its): 19.6
+    deg 1 s later, 10.8 deg after 9 s."""
+    bank = EstimatorBank(EstimationSettings())
+    t = _hold(bank, 0.0, 20.0, 20.0, 0.4)
+    assert bank._adaptive.still.still and abs(bank.estimates().adaptive - 20.0) < 0.01
+    t = _hold(bank, t + 0.5, 1.0, 5.0, 0.0)
+    assert abs(bank.estimates().adaptive - 5.0) < 0.2
+    _hold(bank, t, 5.0, 5.0, 0.0)
+    assert abs(bank.estimates().adaptive - 5.0) < 0.01

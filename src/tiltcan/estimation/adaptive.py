@@ -168,7 +168,9 @@ class AdaptiveTilt:
         else:
             self._pstep(t, rate - (e.b if init else 0.0), gap)
         if self._still_on and init:
-            if self._still_gyro(t, rate, e.b, e.P11, e.theta + self._acc - e.b * self._acc_dt, gap):
+            # stillness ended: re-seed the filter from the still estimate -- but not across a gap,
+            # which restarted the filter (inflated in _kf_gyro): nothing still carries over it
+            if self._still_gyro(t, rate, e.b, e.P11, e.theta + self._acc - e.b * self._acc_dt, gap) and not gap:
                 self._reseed()
 
     @property
@@ -218,7 +220,9 @@ class AdaptiveTilt:
         if gap or self._gt == -math.inf:
             if self.initialised:
                 self._flush()
-                self.engine.inflate(self._rmax * 100.0)
+                # a restart: the angle is unknown by the rotation during the gap, and the bias may
+                # have moved with it (another sensor, a re-powered one): both as uncertain as at start
+                self.engine.inflate(self._rmax * 100.0, self.settings.initial_bias**2)
             self._gt, self._gv = t, rate
             return
         dt = t - self._gt

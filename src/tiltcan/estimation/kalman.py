@@ -62,10 +62,11 @@ class FloatEngine:
     def state(self) -> tuple[float, float, float, float, float]:
         return self.theta, self.b, self.P00, self.P01, self.P11
 
-    def inflate(self, p00_add: float) -> None:
-        """Angle uncertainty up by ``p00_add``, its correlation with the bias dropped."""
+    def inflate(self, p00_add: float, p11_add: float = 0.0) -> None:
+        """Angle uncertainty up by ``p00_add`` (and the bias's by ``p11_add``), their correlation dropped."""
         self.P00 += p00_add
         self.P01 = 0.0
+        self.P11 += p11_add
 
     def predict(self, dt: float, u: float, q00: float, q01: float, q11: float) -> None:
         """x = F x + B u (eq. 9), P = F P F' + Q (eq. 4), with F = [[1, -dt], [0, 1]], B = [dt, 0] (eq. 11)."""
@@ -122,10 +123,11 @@ class FilterpyEngine:
         P = self.kf.P
         return self.theta, self.b, float(P[0, 0]), float(P[0, 1]), float(P[1, 1])
 
-    def inflate(self, p00_add: float) -> None:
+    def inflate(self, p00_add: float, p11_add: float = 0.0) -> None:
         P = self.kf.P
         P[0, 0] += p00_add
         P[0, 1] = P[1, 0] = 0.0
+        P[1, 1] += p11_add
 
     def predict(self, dt: float, u: float, q00: float, q01: float, q11: float) -> None:
         kf = self.kf
