@@ -16,7 +16,7 @@ $(BIN)/python:
 $(STAMP): $(BIN)/python pyproject.toml hatch_build.py src/tiltcan/estimation/batch/_adaptive_kernel.pyx
 	$(BIN)/python -m pip install --quiet -e '.[test,plot]'
 	@$(BIN)/python -c 'import tiltcan.estimation.batch._adaptive_kernel' 2>/dev/null || echo "make: the adaptive \
-	kernel was not compiled (Cython or a C compiler missing): process runs its Python loop, same values, slower" >&2
+	kernel was not compiled (Cython or a C compiler missing): process feeds the estimator sample by sample, same values, slower" >&2
 	touch $(STAMP)
 
 venv: $(STAMP)

@@ -1,9 +1,9 @@
 """Build hook: compiles the adaptive estimator's batch kernel (Cython) into the wheel.
 
 ``src/tiltcan/estimation/batch/_adaptive_kernel.pyx`` is the hot loop of the adaptive
-primary's batch twin (``tiltcan process``); without it the same loop runs in pure Python
-(adaptive_fast.py), bit-identical and 4-8x slower. A machine without a C compiler still
-installs: the hook warns and the wheel stays pure Python. ``TILTCAN_REQUIRE_KERNEL=1``
+primary's batch twin (``tiltcan process``); without it the twin feeds every sample to the
+streaming estimator's own methods: bit-identical, and slower for that step (docs/estimators.md).
+A machine without a C compiler still installs: the hook warns and the wheel stays pure Python. ``TILTCAN_REQUIRE_KERNEL=1``
 makes a failed build an error instead (.ci/run sets it).
 
 Editable installs (``pip install -e``, what ``make venv`` does) get the module next to its
@@ -70,11 +70,11 @@ class KernelBuildHook(BuildHookInterface):
         self._tmp = tmp = Path(tempfile.mkdtemp(prefix="tiltcan-kernel-"))
         try:
             built = _compile(tmp)
-        except _failures() as exc:  # no compiler or no Cython: the pure-Python loop stays correct
+        except _failures() as exc:  # no compiler or no Cython: the streaming methods stay correct
             shutil.rmtree(tmp, ignore_errors=True)
             if os.environ.get("TILTCAN_REQUIRE_KERNEL") == "1":
                 raise RuntimeError(f"building {SOURCE.name} failed: {exc}") from exc
-            self.app.display_warning(f"tiltcan: {SOURCE.name} not compiled ({exc}); the pure-Python loop is used")
+            self.app.display_warning(f"tiltcan: {SOURCE.name} not compiled ({exc}); process feeds the estimator sample by sample")
             return
         target = f"{PACKAGE_DIR}/{built.name}"
         if version == "editable":

@@ -1,6 +1,5 @@
 """``adaptive``'s batch twin (estimation/batch/adaptive.py; its hot loop compiled,
-_adaptive_kernel.pyx, and in Python, adaptive_fast.py) against the streaming estimator:
-bit-identical values, read sparsely (the hot path keeps its state in
+_adaptive_kernel.pyx) against the streaming estimator: bit-identical values, read sparsely (the hot path keeps its state in
 locals between reads, so a dense read would hide a value it forgot to carry) and densely.
 
 The reference is the streaming object itself (``fast=False``: ``AdaptiveTilt.on_gyro`` /
@@ -60,7 +59,7 @@ CASES = ("static/hold10s@7.5/ride/B", "static/hold10s@7.5/none/C", "chirp/sweep/
 
 def test_the_compiled_kernel_is_built() -> None:
     """hatch_build.py compiles it at install; a machine without a compiler falls back to the
-    Python loop (the same values, slower). Under CI=true a missing kernel is a failure."""
+    streaming methods (the same values, slower). Under CI=true a missing kernel is a failure."""
     if batch_adaptive.run_kernel is None:
         reason = "tiltcan.estimation.batch._adaptive_kernel is not built (reinstall: make venv)"
         if os.environ.get("CI", "").lower() == "true":
@@ -68,19 +67,18 @@ def test_the_compiled_kernel_is_built() -> None:
         pytest.skip(reason)
 
 
-@pytest.mark.parametrize("compiled", [True, False], ids=["compiled", "python"])
 @pytest.mark.parametrize("name", CASES)
-def test_the_hot_path_equals_the_streaming_methods_bit_for_bit(name: str, compiled: bool) -> None:
-    if compiled and batch_adaptive.run_kernel is None:
+def test_the_hot_path_equals_the_streaming_methods_bit_for_bit(name: str) -> None:
+    if batch_adaptive.run_kernel is None:  # fast would then be the streaming methods themselves
         pytest.skip("the compiled kernel is not built (test_the_compiled_kernel_is_built says so)")
     s, ev = _case(name)
     n = ev[0].size
     sparse = np.unique(np.r_[np.arange(3, n, 97), np.arange(0, n, 1013), n - 1])
-    fast = adaptive_angles(s, *ev, reads=sparse, compiled=compiled)
+    fast = adaptive_angles(s, *ev, reads=sparse)
     assert np.array_equal(fast, adaptive_angles(s, *ev, reads=sparse, fast=False), equal_nan=True)
     dense = adaptive_angles(s, *ev, fast=False)
     assert np.array_equal(fast, dense[sparse], equal_nan=True)
-    assert np.array_equal(adaptive_angles(s, *ev, compiled=compiled), dense, equal_nan=True)
+    assert np.array_equal(adaptive_angles(s, *ev), dense, equal_nan=True)
     assert np.isfinite(dense).mean() > 0.99
 
 

@@ -1,16 +1,19 @@
 # cython: language_level=3, boundscheck=False, wraparound=False, initializedcheck=False, cdivision=True
-"""``adaptive_fast.run_fast`` compiled: the same usual cases in C doubles, the same hand-overs.
+"""The hot path of ``AdaptiveTilt`` over many samples, compiled (the batch engine only).
 
 Built at install by hatch_build.py (Cython, ``-ffp-contract=off`` so that no multiply-add is
 fused: every operation rounds as CPython's float does; ``-fno-builtin-sin -fno-builtin-cos``
-so that sin and cos stay the libm calls math.sin/math.cos make, not merged into sincos). Where the kernel is not built, adaptive_fast.run_fast is used; the
-two and the streaming methods are held bit-identical by tests/estimation/test_adaptive_batch.py.
+so that sin and cos stay the libm calls math.sin/math.cos make, not merged into sincos). Where the kernel is not built, batch/adaptive.py
+feeds every sample to the streaming methods; tests/estimation/test_adaptive_batch.py holds the
+two bit-identical.
 
 The usual cases (a gyro sample inside a block of a running filter, a pendulum sample between
 filter updates, an accelerometer sample) run on a C struct of the state; every other sample
 is handed to the streaming object: the struct is written back to it (:func:`_store`), the
-object's own method runs, the struct is read again (:func:`_load`). A change to
-AdaptiveTilt, NonlinearPendulum or StillFusion must be made here and in adaptive_fast.py.
+object's own method runs, the struct is read again (:func:`_load`). The usual cases repeat the
+streaming methods' float operations in the same order (the still fusion's sums are
+StillFusion.on_gyro/on_pendulum/on_accel's): a change to AdaptiveTilt, NonlinearPendulum or
+StillFusion's per-sample methods must be made here too, and those tests fail until it is.
 """
 
 from libc.math cimport sin, cos, fabs, INFINITY, NAN
@@ -46,7 +49,7 @@ cdef struct State:
     double b0, edge
 
 
-cdef void _load(object est, State* s) except *:
+cdef void _load(object est, State* s, double l) except *:
     e, nm, sf = est.engine, est.nmodel, est.still
     s.gt, s.gv, s.acc, s.acc_dt = est._gt, est._gv, est._acc, est._acc_dt
     phi = est._phi
@@ -60,7 +63,6 @@ cdef void _load(object est, State* s) except *:
     bp, ba = sf._bp, sf._ba
     s.p0, s.p1, s.pn = bp[0], bp[1], bp[2]
     s.a0, s.a1, s.a2, s.a3, s.ban = ba[0], ba[1], ba[2], ba[3], sf._ban
-    l = est.nmodel._l
     s.ready = not (s.gt == -INFINITY or not s.started or l <= 0.0 or (s.init and s.st == -INFINITY))
     if s.init:
         s.b0, s.edge = s.b, s.blk_begin
@@ -84,7 +86,10 @@ cdef void _store(object est, State* s) except *:
 
 def run_kernel(object est, const int8_t[::1] ks, const double[::1] ts, const double[::1] xs,
                const double[::1] ys, const int64_t[::1] stops, double gap_s, double[::1] out):
-    """``run_fast`` on arrays: ``out[i]`` = ``est.angle`` after ``stops[i]`` samples."""
+    """Feed samples ``[0, stops[-1])`` (kind, t, value, AccelY) and set ``out[i]`` to
+    ``est.angle`` after ``stops[i]`` samples; a gyro sample's gap flag by GyroChannel's rule
+    (more than ``gap_s`` after the previous gyro sample, or the first). Needs
+    ``batch.adaptive.applies(est)``."""
     cdef double k, l, j, tol, block, ox, oy
     k, l, j = est.nmodel._klj
     sf = est.still
@@ -92,7 +97,7 @@ def run_kernel(object est, const int8_t[::1] ks, const double[::1] ts, const dou
     cdef bint use_accel = sf._use_accel
     on_g, on_p = est.on_gyro, est.on_pendulum
     cdef State s
-    _load(est, &s)
+    _load(est, &s, l)
     cdef Py_ssize_t i = 0, n, stop
     cdef int kind
     cdef bint gap
@@ -131,7 +136,7 @@ def run_kernel(object est, const int8_t[::1] ks, const double[::1] ts, const dou
                             if s.still and fabs(turn1) > tol:
                                 _store(est, &s)  # stillness ends: the streaming method
                                 on_g(t, x, gap)
-                                _load(est, &s)
+                                _load(est, &s, l)
                                 continue
                             s.st = t
                             s.bg += x * dt2
@@ -146,7 +151,7 @@ def run_kernel(object est, const int8_t[::1] ks, const double[::1] ts, const dou
                         continue
                 _store(est, &s)
                 on_g(t, x, gap)
-                _load(est, &s)
+                _load(est, &s, l)
             elif kind == PENDULUM:
                 # AdaptiveTilt.on_pendulum between filter updates: the still fusion's encoder sums
                 if not s.started or (s.init and t < s.nxt):
@@ -157,7 +162,7 @@ def run_kernel(object est, const int8_t[::1] ks, const double[::1] ts, const dou
                     continue
                 _store(est, &s)  # a filter update (or its start)
                 on_p(t, x)
-                _load(est, &s)
+                _load(est, &s, l)
             elif use_accel:  # StillFusion.on_accel
                 y = ys[i - 1]
                 ax = x - ox

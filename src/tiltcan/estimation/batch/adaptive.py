@@ -6,12 +6,12 @@ and no closed form to vectorise. Its own streaming object,
 :class:`~tiltcan.estimation.adaptive.AdaptiveTilt`, is fed the very samples
 :class:`~tiltcan.estimation.bank.EstimatorBank` feeds it, in feed order, with the gyro's
 gap flag by the bank's rule (``GyroChannel.push``: the first used gyro sample, and each more
-than ``gap_s`` after the previous one). The usual samples run in locals
-(:mod:`~tiltcan.estimation.batch.adaptive_fast`, the same float operations in the same
-order, the rest handed to the object's own methods); ``fast=False`` feeds every sample to
-the object's methods (the reference: tests/estimation/test_adaptive_batch.py holds the two
-bit-identical). Accelerometer samples are skipped when the estimator does nothing with them
-(``AdaptiveTilt.uses_accel``).
+than ``gap_s`` after the previous one). The usual samples run compiled
+(``_adaptive_kernel.pyx``, built at install: the same float operations in the same order, the
+rest handed to the object's own methods); without the compiled module, or with
+``fast=False``, every sample goes to the object's methods (the reference:
+tests/estimation/test_adaptive_batch.py holds the two bit-identical). Accelerometer samples
+are skipped when the estimator does nothing with them (``AdaptiveTilt.uses_accel``).
 """
 
 from __future__ import annotations
@@ -22,11 +22,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from tiltcan.estimation.adaptive import AdaptiveTilt
-from tiltcan.estimation.batch.adaptive_fast import applies, run_fast
 from tiltcan.estimation.batch.inputs import ACCEL, GYRO, PENDULUM
 from tiltcan.estimation.settings import EstimationSettings
 
-try:  # compiled at install (hatch_build.py); where it is not, adaptive_fast's loop
+try:  # compiled at install (hatch_build.py); where it is not, the streaming methods per sample
     from tiltcan.estimation.batch._adaptive_kernel import run_kernel
 except ImportError:
     run_kernel = None
@@ -35,14 +34,13 @@ Array = NDArray[np.float64]
 
 
 def adaptive_angles(settings: EstimationSettings, kind: NDArray[np.int8], t: Array, a: Array, b: Array,
-                    reads: NDArray[np.int64] | None = None, fast: bool = True, compiled: bool = True) -> Array:
+                    reads: NDArray[np.int64] | None = None, fast: bool = True) -> Array:
     """``AdaptiveTilt.angle`` (deg, before any mounting offset) after used samples ``reads``
     (sorted positions into ``kind``/``t``/``a``/``b``; all of them if None).
 
     ``kind[i]``: PENDULUM, GYRO or ACCEL of used sample ``i`` in feed order; ``a[i]`` its phi
-    (deg), rate (deg/s) or AccelX, ``b[i]`` AccelY (m/s^2). ``fast``: the hot path in locals
-    (compiled: ``_adaptive_kernel.pyx``, where built and ``compiled``; else ``adaptive_fast.py``)
-    where it applies; False: the streaming methods per sample."""
+    (deg), rate (deg/s) or AccelX, ``b[i]`` AccelY (m/s^2). ``fast``: the compiled hot path
+    where it is built and applies; False: the streaming methods per sample."""
     est = AdaptiveTilt(settings.adaptive, settings.pendulum, settings.still, settings.accel)
     at = np.arange(kind.size, dtype=np.int64) if reads is None else np.asarray(reads, dtype=np.int64)
     before = est.angle  # what a read before any sample gives
@@ -50,21 +48,25 @@ def adaptive_angles(settings: EstimationSettings, kind: NDArray[np.int8], t: Arr
     pos = np.cumsum(keep) - 1  # per sample: the last kept one at or before it (-1: none)
     stops = sorted_unique(pos[at][pos[at] >= 0])
     k, t, a, b = kind[keep], t[keep], a[keep], b[keep]
-    if fast and compiled and run_kernel is not None and applies(est):
+    if fast and run_kernel is not None and applies(est):
         values = np.empty(stops.size)
         run_kernel(est, np.ascontiguousarray(k, dtype=np.int8), np.ascontiguousarray(t, dtype=np.float64),
                    np.ascontiguousarray(a, dtype=np.float64), np.ascontiguousarray(b, dtype=np.float64),
                    (stops + 1).astype(np.int64), settings.gap_s, values)
     else:
-        ks, ts, xs, ys = k.tolist(), t.tolist(), a.tolist(), b.tolist()
-        run = run_fast if fast and applies(est) else _run
-        values = np.asarray(run(est, ks, ts, xs, ys, (stops + 1).tolist(), settings.gap_s), dtype=np.float64)
+        got = _run(est, k.tolist(), t.tolist(), a.tolist(), b.tolist(), (stops + 1).tolist(), settings.gap_s)
+        values = np.asarray(got, dtype=np.float64)
     out = np.full(at.size, before)
     if at.size:
         p = pos[at]
         ok = p >= 0
         out[ok] = values[np.searchsorted(stops, p[ok])]
     return out
+
+
+def applies(est: AdaptiveTilt) -> bool:
+    """The configuration the compiled hot path is written for: the nonlinear model and the still fusion on."""
+    return est._nonlinear and est._still_on
 
 
 def sorted_unique(x: NDArray[np.int64]) -> NDArray[np.int64]:
