@@ -13,7 +13,8 @@ $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 
-$(STAMP): $(BIN)/python pyproject.toml hatch_build.py src/tiltcan/estimation/batch/_adaptive_kernel.pyx
+$(STAMP): $(BIN)/python pyproject.toml hatch_build.py src/tiltcan/estimation/batch/_adaptive_kernel.pyx \
+		src/tiltcan/offline/_turn_kernel.pyx
 	$(BIN)/python -m pip install --quiet -e '.[test,plot]'
 	@$(BIN)/python -c 'import tiltcan.estimation.batch._adaptive_kernel' 2>/dev/null || echo "make: the adaptive \
 	kernel was not compiled (Cython or a C compiler missing): process feeds the estimator sample by sample, same values, slower" >&2

@@ -25,24 +25,28 @@ ROOT = Path(__file__).resolve().parent
 PACKAGE_DIR = "tiltcan/estimation/batch"
 NAME = "tiltcan.estimation.batch._adaptive_kernel"
 SOURCE = ROOT / "src" / PACKAGE_DIR / "_adaptive_kernel.pyx"
+# every compiled module: (package folder, module name, source); the turn pass's loop too
+# (tiltcan.offline.turn), built and falling back the same way
+KERNELS = ((PACKAGE_DIR, NAME, SOURCE),
+           ("tiltcan/offline", "tiltcan.offline._turn_kernel", ROOT / "src" / "tiltcan/offline/_turn_kernel.pyx"))
 # no fused multiply-add: every operation rounds as CPython's float arithmetic does
 # and sin/cos the libm calls math.sin/math.cos make (GCC would otherwise merge a pair into sincos)
 CFLAGS = ["-O2", "-ffp-contract=off", "-fno-fast-math", "-fno-builtin-sin", "-fno-builtin-cos"]
 
 
-def _compile(build_dir: Path) -> Path:
-    """The extension module built from SOURCE in ``build_dir``; its path."""
+def _compile(build_dir: Path) -> list[tuple[str, Path]]:
+    """The extension modules of KERNELS built in ``build_dir``: (package folder, path) each."""
     from Cython.Build import cythonize
     from setuptools import Distribution, Extension
     from setuptools.command.build_ext import build_ext
 
-    ext = Extension(NAME, [str(SOURCE)], extra_compile_args=CFLAGS)
-    modules = cythonize([ext], build_dir=str(build_dir / "c"), quiet=True, language_level=3)
+    exts = [Extension(name, [str(source)], extra_compile_args=CFLAGS) for _, name, source in KERNELS]
+    modules = cythonize(exts, build_dir=str(build_dir / "c"), quiet=True, language_level=3)
     cmd = build_ext(Distribution({"ext_modules": modules}))
     cmd.build_lib, cmd.build_temp = str(build_dir / "lib"), str(build_dir / "tmp")
     cmd.ensure_finalized()
     cmd.run()
-    return Path(cmd.get_ext_fullpath(NAME))
+    return [(folder, Path(cmd.get_ext_fullpath(name))) for folder, name, _ in KERNELS]
 
 
 def _failures() -> tuple[type[BaseException], ...]:
@@ -65,8 +69,9 @@ class KernelBuildHook(BuildHookInterface):
         if self.target_name != "wheel":
             return
         if version == "editable":  # an old build next to the source must not outlive a failed rebuild
-            for stale in (ROOT / "src" / PACKAGE_DIR).glob("_adaptive_kernel.*.so"):
-                stale.unlink()
+            for folder, name, _ in KERNELS:
+                for stale in (ROOT / "src" / folder).glob(name.rsplit(".", 1)[1] + ".*.so"):
+                    stale.unlink()
         self._tmp = tmp = Path(tempfile.mkdtemp(prefix="tiltcan-kernel-"))
         try:
             built = _compile(tmp)
@@ -76,14 +81,15 @@ class KernelBuildHook(BuildHookInterface):
                 raise RuntimeError(f"building {SOURCE.name} failed: {exc}") from exc
             self.app.display_warning(f"tiltcan: {SOURCE.name} not compiled ({exc}); process feeds the estimator sample by sample")
             return
-        target = f"{PACKAGE_DIR}/{built.name}"
-        if version == "editable":
-            shutil.copy2(built, ROOT / "src" / target)
-        else:
-            build_data["force_include"][str(built)] = target  # read when the wheel is written
+        for folder, path in built:
+            target = f"{folder}/{path.name}"
+            if version == "editable":
+                shutil.copy2(path, ROOT / "src" / target)
+            else:
+                build_data["force_include"][str(path)] = target  # read when the wheel is written
+            self.app.display_info(f"tiltcan: compiled {target} ({sysconfig.get_platform()})")
         build_data["pure_python"] = False
         build_data["infer_tag"] = True
-        self.app.display_info(f"tiltcan: compiled {target} ({sysconfig.get_platform()})")
 
     def finalize(self, version: str, build_data: dict[str, Any], artifact_path: str) -> None:
         if self._tmp is not None:  # the wheel is written: the build directory is no longer read

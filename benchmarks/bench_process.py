@@ -2,6 +2,8 @@
 
     python benchmarks/bench_process.py [--runs N] [--no-dask] [--fleet-seconds S] [--set KEY=VALUE ...]
 
+``--vehicle`` adds VehicleSpeed (50 Hz) and YawRate (100 Hz) frames to every log: turn
+compensation runs (``estimation.turn.enabled = "auto"``, the default).
 1. Real-time factor of ``tiltcan process`` on a 30 s log of three sensors at 1 kHz
    (90,000 frames), end to end as a user runs it (a fresh ``tiltcan`` process, the installed script,
    start-up included), pinned to one core, for candump ``.log`` and ``.blf``; median of
@@ -47,12 +49,20 @@ SECONDS = 30.0
 POT_ID = 0x103
 
 
+VEHICLE_IDS = (0x104, 0x105)  # VehicleSpeed 50 Hz, YawRate 100 Hz
+VEHICLE = False  # --vehicle: the log carries them too (turn compensation on under the default auto)
+
+
 def _log(tmp: Path, seconds: float = SECONDS, blf: bool = True) -> tuple[Path, Path | None, int]:
     from tiltcan.logs import FrameWriter
     from tiltcan.sim import simulate
     from tiltcan.sim.logwriter import iter_frames
 
     frames = [f for f in iter_frames(simulate("bench", seconds=seconds, seed=1)) if f.arbitration_id != POT_ID]
+    if VEHICLE:  # the `turn` scenario's speed and yaw rate over the same span, merged by time
+        frames += [f for f in iter_frames(simulate("turn", seconds=seconds, seed=1))
+                   if f.arbitration_id in VEHICLE_IDS]
+        frames.sort(key=lambda f: f.timestamp)
     paths = []
     for suffix in (".log", ".blf") if blf else (".log",):
         p = tmp / f"bench{seconds:g}s{suffix}"
@@ -143,8 +153,12 @@ def main(argv: list[str] | None = None) -> None:
                         help="length of each of the 8 fleet-sized logs for the jobs 1 vs 2 figure (0: skip), default 300")
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                         help="a setting for every run, e.g. estimation.primary=kalman (repeatable)")
+    parser.add_argument("--vehicle", action="store_true",
+                        help="VehicleSpeed and YawRate frames in every log (the turn scenario's): turn compensation")
     args = parser.parse_args(argv)
     SETTINGS[:] = args.set
+    global VEHICLE
+    VEHICLE = args.vehicle
     runs = args.runs
     had_cache = any(PACKAGE.rglob("__pycache__"))
     load0 = os.getloadavg()
@@ -155,7 +169,8 @@ def main(argv: list[str] | None = None) -> None:
         with tempfile.TemporaryDirectory(prefix="tiltcan-bench-") as tmp_s:
             tmp = Path(tmp_s)
             log, blf, frames = _log(tmp)
-            print(f"input: {frames} frames, {SECONDS:g} s, three sensors at 1 kHz\n")
+            print(f"input: {frames} frames, {SECONDS:g} s, three sensors at 1 kHz"
+                  + (", VehicleSpeed 50 Hz, YawRate 100 Hz\n" if VEHICLE else "\n"))
             print("| figure (one core, taskset -c 0, end to end incl. start-up) | median | frames/s |")
             print("|---|---|---|")
             floor = [_once_floor() for _ in range(runs)]

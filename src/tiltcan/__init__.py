@@ -1,3 +1,3 @@
 """tiltcan: a precise, vibration-proof tilt angle from a pendulum encoder and a gyro, on CAN."""
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"

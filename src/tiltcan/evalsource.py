@@ -68,7 +68,9 @@ def load(
     wrap: Callable[[Iterable[can.Message], str], Iterator[can.Message]] = lambda frames, what: iter(frames),
 ) -> Evaluated:
     """Decode (and if needed process) ``log``; ``wrap`` adds a progress bar around a frame stream."""
-    codec = Codec()
+    from tiltcan.vehicle.wiring import wiring
+
+    codec = Codec(ids=wiring(settings).moved)  # tiltcan's IDs in use: a car's own are not tiltcan's
     if is_input_log(log, codec):
         from tiltcan.pipeline import Pipeline
 

@@ -22,6 +22,11 @@ def dbc_path() -> Path:
     return _find("dbc", "tiltcan.dbc")
 
 
+def j1939_dbc_path() -> Path:
+    """The shipped ``tiltcan_j1939.dbc`` (the J1939 profile's PGNs, extended IDs)."""
+    return _find("dbc", "tiltcan_j1939.dbc")
+
+
 def default_config_path() -> Path:
     """The shipped, fully documented ``tiltcan.toml``."""
     return _find("config", "tiltcan.toml")
@@ -30,3 +35,8 @@ def default_config_path() -> Path:
 def default_params_path() -> Path:
     """The shipped example parameter file (the schema of calibrated parameters)."""
     return _find("config", "params.toml")
+
+
+def vehicle_dbc_path(name: str) -> Path:
+    """A vehicle DBC shipped with tiltcan (``dbc/vehicles/NAME``, ``[vehicle] dbc = "tiltcan:NAME"``)."""
+    return _find("dbc/vehicles", name)

@@ -34,7 +34,7 @@ def test_documented_config_lists_every_setting_with_its_default_and_a_comment():
     documented = dict(_flatten(tomllib.loads(DOC.read_text())))
     assert set(documented) == {row[0] for row in describe()}
     for key, default, unit, doc in describe():
-        assert documented[key] == default, key
+        assert documented[key] == (list(default) if isinstance(default, tuple) else default), key
     lines = DOC.read_text().splitlines()
     for i, line in enumerate(lines):
         if re.match(r"^[a-z_0-9]+ = ", line):

@@ -16,7 +16,7 @@ from tiltcan.estimation import EstimatorBank
 from tiltcan.estimation.settings import PendulumSettings, TurnSettings
 from tiltcan.estimation.turn import TurnCompensation
 from tiltcan.sim import simulate
-from turn_compare import TiltcanPeer, errors, events, run
+from turn_compare import TiltcanPeer, errors, events, product_errors, run
 
 TURN_WINDOW = (6.0, 16.0)  # the steady turn of scenario "turn": 10 s between the curvature edges
 
@@ -26,19 +26,21 @@ def turn():
     return simulate("turn", seed=0)
 
 
-def test_steady_turn_compensated_within_half_a_degree(turn):
-    e, _ = errors(turn, ahrs_filters=False, window=TURN_WINDOW)
-    rms, _ = e["tiltcan comp"]
-    assert rms <= 0.5, e
-    assert e["tiltcan"][0] > 10.0  # uncompensated: the apparent vertical, most of the 18.8 deg lean
+def test_steady_turn_compensated_within_half_a_degree(turn, tmp_path):
+    """The TiltAngle `tiltcan process` writes (default primary, auto), not a helper's estimate."""
+    rms, _ = product_errors(turn, tmp_path, window=TURN_WINDOW)
+    assert rms <= 0.5, rms
+    off, _ = product_errors(turn, tmp_path, window=TURN_WINDOW, extra=("estimation.turn.enabled=false",))
+    assert off > 10.0  # uncompensated: the apparent vertical, most of the 18.8 deg lean
 
 
 @pytest.mark.parametrize("scenario", ["s-bend", "roundabout"])
-def test_s_bend_and_roundabout_beat_half_the_best_compensated_peer(scenario):
-    e, _ = errors(simulate(scenario, seed=0))
-    ours = e["tiltcan comp"][0]
+def test_s_bend_and_roundabout_beat_half_the_best_compensated_peer(scenario, tmp_path):
+    res = simulate(scenario, seed=0)
+    e, _ = errors(res)
+    ours = product_errors(res, tmp_path)[0]
     best_peer = min(v[0] for k, v in e.items() if k.endswith(" comp") and not k.startswith("tiltcan"))
-    assert ours <= 1.0 and ours <= 0.5 * best_peer, e
+    assert ours <= 1.0 and ours <= 0.5 * best_peer, (ours, e)
 
 
 @pytest.mark.parametrize("seed", [1, 2])
@@ -114,15 +116,17 @@ def test_disabled_compensation_is_exactly_todays_estimator(turn):
 
 def test_missing_speed_turns_compensation_off_within_stale_s():
     comp = TurnCompensation(TurnSettings(enabled=True), PendulumSettings())
+    beta = math.degrees(math.atan(10 * math.radians(19.1) / 9.80665))
     for k in range(100):
         t = k * 0.01
         if k % 2 == 0 and t < 0.5:
             comp.on_speed(t, 10.0)
         comp.on_yaw(t, 19.1 * math.cos(math.radians(18.8)))
-        comp.advance(t + 0.001, 18.8)
+        comp.advance(t + 0.001, 18.8 - beta)  # the pendulum reads the lean against the apparent vertical
         if t < 0.5:
             assert comp.active
-            assert comp.beta == pytest.approx(math.degrees(math.atan(10 * math.radians(19.1) / 9.80665)), abs=1e-6)
+            if k >= 10:  # its lean estimate (phi + beta) has converged from phi alone
+                assert comp.beta == pytest.approx(beta, abs=1e-6)
         elif t > 0.5 + 0.1:
             assert not comp.active and comp.beta == 0.0
 

@@ -7,7 +7,8 @@ accelerometer, VehicleSpeed, YawRate) and is read on a 10 ms grid against the tr
 against gravity; the first second is skipped.
 
 * ``tiltcan``: the bank's Kalman filter (measurement: the gyro-driven pendulum model) with
-  the rig's parameters, ``estimation.turn.enabled`` true / false.
+  the rig's parameters, ``estimation.turn.enabled`` true / false. The tests score tiltcan itself
+  on the product instead (:func:`product_errors`: the TiltAngle ``tiltcan process`` writes).
 * ``kf``: the classic accelerometer + gyro 2-state Kalman filter (angle, bias; Q_angle 0.001,
   Q_bias 0.003, R 0.03 per step, predict and update at every accelerometer sample).
   Compensated: its accelerometer angle plus beta = atan(v r / g), r = YawRate / cos(angle).
@@ -227,6 +228,31 @@ def errors(result, ahrs_filters: bool = True, skip: float = 1.0, window: tuple[f
         e = v[sel] - truth[sel]
         out[n] = (float(np.sqrt(np.nanmean(e * e))), float(np.nanmax(np.abs(e))))
     return out, peers
+
+
+def product_errors(result, folder: Path, skip: float = 1.0, window: tuple[float, float] | None = None,
+                   extra: tuple[str, ...] = ()) -> tuple[float, float]:
+    """(rms, max) of the TiltAngle that ``tiltcan process`` writes for ``result``'s log (default
+    settings: turn compensation ``auto``; the rig's pendulum parameters, as a calibration gives
+    them, and ``extra`` --set items), decoded from its output log, against the true lean."""
+    from tiltcan.cli import main as cli
+    from tiltcan.evaluation import decode_outputs
+    from tiltcan.logs import read_frames
+    from tiltcan.sim.logwriter import write_log
+
+    log, out = folder / f"{result.scenario}.log", folder / f"{result.scenario}-out.log"
+    write_log(result, log, truth=False)
+    p = rig_settings(result).pendulum
+    sets = [f"estimation.pendulum.{k}={getattr(p, k)!r}" for k in ("damping", "inertia", "lever")] + list(extra)
+    argv = ["process", str(log), "-o", str(out), "-q"]
+    for item in sets:
+        argv += ["--set", item]
+    if cli(argv) != 0:
+        raise RuntimeError(f"tiltcan {' '.join(argv)} failed")
+    a = decode_outputs(read_frames(out))[0]["TiltAngle"]
+    ok = np.isfinite(a.value) & ((a.t > skip) if window is None else (a.t >= window[0]) & (a.t <= window[1]))
+    e = a.value[ok] - result.truth_at(a.t[ok])
+    return float(np.sqrt(np.mean(e * e))), float(np.max(np.abs(e)))
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -172,6 +172,8 @@ class FakePipeline:
 
     def __init__(self, settings=None) -> None:
         self.input_ids = frozenset({0x100, 0x101})
+        self.kernel_filters = sorted(self.input_ids)  # 11-bit IDs, as the real pipeline's own inputs
+        self.extended_inputs = False
         self.counters = FakeCounters()
         self.status = "INIT"
         self.fed: list[can.Message] = []

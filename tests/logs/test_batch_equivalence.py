@@ -159,13 +159,12 @@ def test_settings_variants(faults_frames, overrides, tmp_path):
 
 
 @pytest.mark.parametrize("overrides", [
-    {"estimation.turn.enabled": True},
     {"supervision.enabled": True, "supervision.interval_s": 2.0, "supervision.window_s": 2.0,
      "supervision.apply_after_s": 0.5, "supervision.warmup_s": 0.5},
 ])
 def test_what_the_twins_do_not_model_runs_the_stream(overrides, tmp_path):
-    """Turn compensation and live supervision change the estimates in
-    ways the batch twins do not model: the batch engine must hand those logs to the streaming pipeline, same bytes.
+    """Live supervision changes the estimates in ways the batch twins do not model
+    (turn compensation they do: tests/logs/test_batch_turn.py): the batch engine must hand those logs to the streaming pipeline, same bytes.
     Each must change the output (else the override tested nothing)."""
     src = _write(list(iter_frames(simulate("turn", seconds=8.0, seed=3))), tmp_path / "turn.log")
     stream, batch = _both(src, tmp_path, **overrides)

@@ -48,7 +48,7 @@ def test_frames_due_together_leave_in_can_priority_order(sensors):
     p.start(0.0)
     ticks = [p.tick(0.01 * k + 1e-9) for k in range(101)]  # a live tick starts at or after its deadline
     full = ticks[0]
-    assert len(full) == 10  # every output message of the DBC, TiltDiagC included
+    assert len(full) == 11  # every output message of the DBC, TiltDiagC and TiltDiagD included
     assert [f.arbitration_id for f in full] == sorted(f.arbitration_id for f in full)
     assert all(t[0].arbitration_id == 0x200 for t in ticks)
 

@@ -35,9 +35,10 @@ def _at(series, t0, t1):
     return {v for t, v in series if t0 <= t < t1}
 
 
-def test_active_with_both_inputs_and_no_inputs_degraded_when_speed_stops_while_moving(frames):
+@pytest.mark.parametrize("enabled", [True, "auto"])
+def test_active_with_both_inputs_and_no_inputs_degraded_when_speed_stops_while_moving(frames, enabled):
     cut = [f for f in frames if not (f.arbitration_id == SPEED_ID and f.timestamp > 8.0)]
-    p, out = _run(cut, True)
+    p, out = _run(cut, enabled)
     turn = _series(p, out, "TiltDiagB", "DiagTurnCompensation")
     status = _series(p, out, "TiltEstimate", "TiltStatus")
     assert {TURN[v] for v in _at(turn, 2.0, 8.0)} == {"ACTIVE"}
@@ -66,8 +67,18 @@ def test_never_seen_speed_is_degraded_and_yaw_missing_too(frames):
     assert {STATUS[v] for v in _at(_series(p, out, "TiltEstimate", "TiltStatus"), 5.2, 10.0)} == {"DEGRADED"}
 
 
+def test_auto_without_vehicle_frames_is_off_and_todays_outputs(frames):
+    """The default auto on a rig that never sends VehicleSpeed/YawRate: OFF, the bytes of false."""
+    rig = [f for f in frames if f.arbitration_id not in (SPEED_ID, YAW_ID)]
+    p, out = _run(rig, "auto")
+    q, base = _run(rig, False)
+    assert {TURN[v] for _, v in _series(p, out, "TiltDiagB", "DiagTurnCompensation")} == {"OFF"}
+    assert [(f.arbitration_id, bytes(f.data), f.timestamp) for f in out] == \
+           [(f.arbitration_id, bytes(f.data), f.timestamp) for f in base]
+
+
 def test_not_configured_is_off_and_the_outputs_are_todays(frames):
-    """Without estimation.turn.enabled, the vehicle's frames change no output byte."""
+    """With estimation.turn.enabled false, the vehicle's frames change no output byte."""
     p, out = _run(frames, False)
     q, base = _run([f for f in frames if f.arbitration_id not in (SPEED_ID, YAW_ID)], False)
     assert {TURN[v] for _, v in _series(p, out, "TiltDiagB", "DiagTurnCompensation")} == {"OFF"}

@@ -69,3 +69,33 @@ def test_unwritable_output_is_named(tmp_path: Path, capsys: pytest.CaptureFixtur
     target = tmp_path / "no" / "such" / "dir" / "x.log"
     assert _run(["-o", str(target)]) == 2
     assert str(target.parent) in capsys.readouterr().err
+
+
+def test_a_library_case_by_name_is_the_library_simulation(tmp_path: Path) -> None:
+    from tiltcan.sim.library import case_by_name
+
+    out = tmp_path / "hold.log"
+    assert _run(["-o", str(out), "--case", "hold/8s@-18/harsh/E/s3", "--seconds", "2", "--quiet"]) == 0
+    expected = case_by_name("hold/8s@-18/harsh/E/s3").simulate(seconds=2.0)
+    with np.load(str(out) + ".truth.npz") as truth:
+        np.testing.assert_allclose(truth["phi_deg"], expected.phi_deg[: truth["phi_deg"].size], atol=1e-9)
+    assert abs(expected.phi_deg[0]) < 1e-9  # released along the body
+
+
+def test_gyro_bias_and_release_options_reach_the_simulation(tmp_path: Path) -> None:
+    out = tmp_path / "b.log"
+    assert _run(["-o", str(out), "--scenario", "static", "--seconds", "1", "--gyro-bias", "-1.7",
+                 "--gyro-bias-walk", "0", "--release", "3,10", "--quiet"]) == 0
+    import json
+
+    with np.load(str(out) + ".truth.npz") as truth:
+        assert abs(truth["phi_deg"][0] - 3.0) < 1e-9
+        gyro = json.loads(str(truth["sensors_json"]))["gyro"]
+    assert gyro["bias_dps"] == -1.7 and gyro["bias_walk_dps_per_sqrt_s"] == 0.0
+
+
+@pytest.mark.parametrize("argv,word", [(["--case", "hold/8s@7.5/none/Q/s1"], "'Q'"),
+                                       (["--release", "a,b"], "release")])
+def test_bad_case_or_release_is_one_line_with_exit_2(tmp_path: Path, argv, word, capsys) -> None:
+    assert _run(["-o", str(tmp_path / "x.log"), *argv]) == 2
+    assert word in capsys.readouterr().err

@@ -44,7 +44,8 @@ def opt_tiltcan_venv() -> Path:
     build = canenv.STATE / f"opt-tiltcan-build-{os.getpid()}"
     shutil.rmtree(build, ignore_errors=True)
     subprocess.run([canenv.GUEST_PYTHON, "-m", "venv", str(build)], check=True)
-    subprocess.run([str(build / "bin" / "python"), "-m", "pip", "install", "--quiet", str(REPO)],
+    # the canopen extra: the CANopen profile (issue 22) runs under the unit too
+    subprocess.run([str(build / "bin" / "python"), "-m", "pip", "install", "--quiet", f"{REPO}[canopen]"],
                    check=True, env=dict(os.environ, PYTHONDONTWRITEBYTECODE=""))
     old = f"#!{build}/bin/python".encode()
     for script in (build / "bin").iterdir():

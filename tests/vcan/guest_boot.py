@@ -72,7 +72,7 @@ mount -t sysfs sysfs /sys
 mount -t tmpfs -o mode=755 tmpfs /run
 mkdir -p /run/m/lib /run/ov/upper /run/ov/work /run/ov/root
 ln -s @MODULES@ /run/m/lib/modules
-for m in overlay vcan can-raw can-bcm; do modprobe --dirname=/run/m "$m" || echo "init: modprobe $m failed" >&2; done
+for m in overlay vcan can-raw can-bcm can-j1939; do modprobe --dirname=/run/m "$m" || echo "init: modprobe $m failed" >&2; done
 R=/run/ov/root
 mount -t overlay overlay -o lowerdir=/,upperdir=/run/ov/upper,workdir=/run/ov/work "$R"
 mount -t proc proc "$R/proc"

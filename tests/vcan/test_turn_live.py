@@ -1,6 +1,7 @@
 """`tiltcan run` on real SocketCAN in a turn: VehicleSpeed and YawRate replayed with
 can-utils, DiagTurnCompensation ACTIVE, then NO_INPUTS (and DEGRADED) when the speed
-node falls silent at 10 m/s. One daemon run; cantools decodes what candump recorded."""
+node falls silent at 10 m/s, with the default `estimation.turn.enabled = "auto"`. One daemon
+run; cantools decodes what candump recorded."""
 
 from __future__ import annotations
 
@@ -38,7 +39,7 @@ def turn_replay(can_env, shared):
     log = shared / "turn-cut.log"
     fr.write_log(log, [f for f in frames if not (f.can_id == SPEED and f.t - t0 > CUT_S)])
     job = can_env.run(COMMON + f"""
-        start_daemon --set estimation.turn.enabled=true --set estimation.turn.max_force_mismatch=0 \\
+        start_daemon --set estimation.turn.max_force_mismatch=0 \\
             --set inputs.speed.deadline_s=0.25 --set inputs.yaw.deadline_s=0.25 --set estimation.turn.stale_s=0.25
         rec
         mark play

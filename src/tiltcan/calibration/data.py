@@ -45,6 +45,8 @@ class Segment:
     pot: Array
     frames: int = 0
     rejected: int = 0
+    speed_t: Array = field(default_factory=lambda: np.zeros(0))  # VehicleSpeed, m/s (a vehicle's log)
+    speed: Array = field(default_factory=lambda: np.zeros(0))
 
     @property
     def seconds(self) -> float:
@@ -67,7 +69,8 @@ class _Columns:
         return True
 
 
-_SIGNALS = {"pendulum": ("PendulumAngle",), "gyro": ("GyroRate",), "accel": ("AccelX", "AccelY"), "pot": ("PotAngle",)}
+_SIGNALS = {"pendulum": ("PendulumAngle",), "gyro": ("GyroRate",), "accel": ("AccelX", "AccelY"), "pot": ("PotAngle",),
+            "speed": ("VehicleSpeed",)}
 
 
 def sha256_of(path: Path) -> str:
@@ -82,8 +85,10 @@ def read_segment(path: Path | str, codec: Codec | None = None) -> Segment:
     """Every usable input sample of the log ``path``."""
     path = Path(path)
     codec = codec if codec is not None else Codec()
-    ids = {codec.message(msg).frame_id: name for name, msg in INPUT_MESSAGE.items()}
-    cols = {name: _Columns() for name in INPUT_MESSAGE}
+    # the inputs a fit uses; the others (VehicleSpeed, YawRate: a moving vehicle's bus always
+    # carries them) are ignored like any frame of another ID
+    ids = {codec.message(INPUT_MESSAGE[name]).frame_id: name for name in _SIGNALS}
+    cols = {name: _Columns() for name in _SIGNALS}
     frames = rejected = 0
     for msg in read_frames(path):
         frames += 1
@@ -115,4 +120,5 @@ def read_segment(path: Path | str, codec: Codec | None = None) -> Segment:
     at, ax = arr("accel", 0)
     _, ay = arr("accel", 1)
     ot, o = arr("pot")
-    return Segment(path.name, sha256_of(path), pt, p, gt, g, at, ax, ay, ot, o, frames, rejected)
+    st, sv = arr("speed")
+    return Segment(path.name, sha256_of(path), pt, p, gt, g, at, ax, ay, ot, o, frames, rejected, st, sv)

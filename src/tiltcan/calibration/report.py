@@ -10,6 +10,7 @@ from typing import Any
 from tiltcan import __version__
 from tiltcan.calibration.data import Segment
 from tiltcan.calibration.fit import MOTION_HINT, WEAK_EXCITATION, Calibration
+from tiltcan.calibration.hinge import HingeFit
 from tiltcan.calibration.zero import Zero
 
 
@@ -100,6 +101,7 @@ def params_document(cal: Calibration, segs: Sequence[Segment], groups: Sequence[
     return {"meta": meta, "estimation": est}, header
 
 
+
 def zero_document(z: Zero, seg: Segment, out: Path) -> tuple[dict[str, Any], str]:
     meta: dict[str, Any] = {
         "source": "tiltcan calibrate --zero",
@@ -115,3 +117,21 @@ def zero_document(z: Zero, seg: Segment, out: Path) -> tuple[dict[str, Any], str
     header = ("tiltcan parameter file written by `tiltcan calibrate --zero` (read it with --params).\n"
               "estimation.mount_offset is subtracted from every output angle.")
     return {"meta": meta, "estimation": {"mount_offset": z.offset}}, header
+
+
+def hinge_document(fit: HingeFit, seg: Segment) -> tuple[dict[str, Any], str]:
+    """The params file of ``tiltcan calibrate --hinge``: ``[estimation.mounting] hinge_yaw``."""
+    meta: dict[str, Any] = {
+        "source": "tiltcan calibrate --hinge",
+        "tiltcan_version": __version__,
+        "date": _now(),
+        "hinge_yaw_sigma_deg": round(fit.sigma_deg, 4),
+        "hinge_braking_seconds": round(fit.braking_s, 2),
+        "hinge_max_decel_ms2": round(fit.max_decel_ms2, 2),
+        "hinge_residual_deg": [round(fit.rms_before_deg, 4), round(fit.rms_after_deg, 4)],
+        "inputs": [{"name": seg.name, "sha256": seg.sha256, "seconds": round(seg.seconds, 3)}],
+    }
+    header = ("tiltcan parameter file written by `tiltcan calibrate --hinge` (read it with --params).\n"
+              "estimation.mounting.hinge_yaw: the pendulum hinge's yaw off the roll axis; braking's swing of the\n"
+              "pendulum is removed with it (with the vehicle inputs, estimation.turn.enabled).")
+    return {"meta": meta, "estimation": {"mounting": {"hinge_yaw": round(fit.hinge_yaw_deg, 4)}}}, header

@@ -12,7 +12,7 @@ from tiltcan import __version__
 from tiltcan.errors import ConfigError, TiltcanError
 
 # Subcommand modules, in the order ``tiltcan --help`` lists them.
-SUBCOMMANDS = ("run", "monitor", "process", "simulate", "demo", "evaluate", "calibrate", "config")
+SUBCOMMANDS = ("run", "monitor", "process", "simulate", "demo", "evaluate", "calibrate", "config", "dbc")
 
 EXIT_OK = 0
 EXIT_FAILURE = 1   # the work failed at run time (a bus that never opened, an unreadable log)

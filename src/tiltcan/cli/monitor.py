@@ -40,8 +40,14 @@ def _do_monitor(args: argparse.Namespace) -> int:
         raise ConfigError(f"--record {args.record}: must end in .log (candump -L format)")
     if args.record is not None:
         _check_writable(args.record)
+    from tiltcan.monitor.stats import BusStats
+    from tiltcan.vehicle.wiring import wiring
+    from tiltcan.wire import Codec
+
+    # tiltcan's messages at the IDs in use; a car's own frames count as "not in the DBC"
+    stats = BusStats(Codec(ids=wiring(settings).moved))
     monitor = Monitor(settings.bus, duration_s=args.duration, record=args.record,
-                      live=False if args.plain else None)
+                      live=False if args.plain else None, stats=stats)
     restore = monitor.install_signal_handlers()
     try:
         return monitor.run()  # BusError when the bus cannot be opened: one line, exit 1

@@ -1,7 +1,7 @@
-"""Run tiltcan's estimators and the classic peers over the scenario library; print tables.
+"""Run tiltcan's estimators, the classic peers, VQF and Fusion over the scenario library; print tables.
 
     .venv/bin/python -m tiltcan.comparison.run [--seeds report|tune|N,M] [--classes static,chirp]
-        [--jobs 2] [--vibrations none,idle,ride] [--calibrated]
+        [--jobs 2] [--vibrations none,idle,ride,harsh] [--rigs A,B,C,D,E] [--calibrated]
 
 Settings: the estimation defaults with each rig's true normalised pendulum parameters
 (what a perfect pendulum calibration would give) and the accelerometer's offsets as
@@ -11,7 +11,8 @@ with ``--calibrated`` the pendulum's parameters too come from ``tiltcan calibrat
 ``calibration`` log of the rig, idle vibration). Every estimator is
 read on a 10 ms grid; RMS error after ``scored_from`` (1 s start-up; a static hold
 after 4 s of settling). Peers' errors are cached under ``.cache/peers/`` (gitignored),
-keyed by the case and the peers module's source, so a changed peer is re-run.
+keyed by the case and the source of the peers module (peers.py: classic; sota.py: VQF and Fusion), so
+a changed peer is re-run.
 """
 
 from __future__ import annotations
@@ -30,7 +31,8 @@ import numpy as np
 from tiltcan.estimation import EstimationSettings, EstimatorBank
 from tiltcan.estimation.settings import AccelSettings, Alg3Settings, PendulumSettings
 from tiltcan.comparison import peers as peers_mod
-from tiltcan.sim.library import (CLASSES, REPORT_SEEDS, RIGS, TUNE_SEEDS, VIBRATIONS, Case, LibraryRig, cases,
+from tiltcan.comparison import sota as sota_mod
+from tiltcan.sim.library import (CLASSES, REPORT_SEEDS, TUNE_SEEDS, WIDE_RIGS, Case, LibraryRig, cases,
                                  scored_from)
 
 ROOT = Path(__file__).resolve().parents[3]
@@ -67,7 +69,7 @@ def _calibrated_on(lrig: LibraryRig, scenario: str, seed: int, groups: tuple[str
 def accel_calibration(lrig: LibraryRig) -> AccelSettings:
     """The accelerometer calibration a user would make on this rig: ``tiltcan calibrate --fit
     accel`` on the ``calibration-holds`` log."""
-    return _calibrated_on(lrig, "calibration-holds", CAL_SEED + RIGS.index(lrig), ("accel",)).accel
+    return _calibrated_on(lrig, "calibration-holds", CAL_SEED + WIDE_RIGS.index(lrig), ("accel",)).accel
 
 
 def accel_calibrations(rigs) -> dict[str, AccelSettings]:
@@ -78,7 +80,8 @@ def pendulum_calibration(lrig: LibraryRig, vibration: str = "idle") -> Estimatio
     """``tiltcan calibrate`` with its default groups (pendulum, differentiator, alg3) on a 10 s
     log of the ``calibration`` motion on this rig, engine idling, as issue 9's acceptance
     calibrates: what a user's params file would hold."""
-    return _calibrated_on(lrig, "calibration", CAL_SEED + 10 + RIGS.index(lrig), seconds=10.0, vibration=vibration)
+    return _calibrated_on(lrig, "calibration", CAL_SEED + 10 + WIDE_RIGS.index(lrig), seconds=10.0,
+                          vibration=vibration)
 
 
 def rig_settings(result, base: EstimationSettings | None = None) -> EstimationSettings:
@@ -125,8 +128,15 @@ def _rms(e: np.ndarray) -> float:
     return float(np.sqrt(np.nanmean(e * e)))
 
 
-def _peer_key(case: Case) -> Path:
-    src = Path(peers_mod.__file__).read_bytes()
+PEER_MODULES = (peers_mod, sota_mod)  # the classic peers; VQF and Fusion (each cached on its own source)
+
+
+def all_peers() -> tuple[str, ...]:
+    return tuple(n for m in PEER_MODULES for n in m.PEERS)
+
+
+def _peer_key(case: Case, module=peers_mod) -> Path:
+    src = Path(module.__file__).read_bytes()
     h = hashlib.sha1(src + case.name.encode() + repr(case).encode()).hexdigest()[:16]
     return CACHE / f"{h}.json"
 
@@ -152,11 +162,12 @@ def evaluate_case(case: Case, settings_base: EstimationSettings | None = None,
     truth = result.truth_at(t)
     sel = t > scored_from(case)
     out = {n: _rms(v[sel] - truth[sel]) for n, v in est.items()}
-    key = _peer_key(case)
-    if key.exists():
-        out.update(json.loads(key.read_text()))
-    else:
-        pe = peers_mod.run_peers(result, t)
+    for module in PEER_MODULES:
+        key = _peer_key(case, module)
+        if key.exists():
+            out.update(json.loads(key.read_text()))
+            continue
+        pe = module.run_peers(result, t)
         rms = {n: _rms(v[sel] - truth[sel]) for n, v in pe.items()}
         key.parent.mkdir(parents=True, exist_ok=True)
         key.write_text(json.dumps(rms))
@@ -183,7 +194,7 @@ def run(case_list: list[Case], jobs: int = 2, base: EstimationSettings | None = 
 
 
 def best_peer(row: dict[str, float]) -> tuple[str, float]:
-    name = min(peers_mod.PEERS, key=lambda n: row[n])
+    name = min(all_peers(), key=lambda n: row[n])
     return name, row[name]
 
 
@@ -217,7 +228,7 @@ def tables(case_list: list[Case], res: dict[str, dict[str, float]], markdown: bo
 
 
 def lateral_table(case_list: list[Case], res: dict[str, dict[str, float]], lateral: float) -> str:
-    names = ("pendulum", "kalman", "adaptive", *peers_mod.PEERS)
+    names = ("pendulum", "kalman", "adaptive", *all_peers())
     apparent = math.degrees(math.atan2(lateral, 9.80665))
     lines = [f"lateral {lateral:g} m/s^2 (apparent vertical off by {apparent:.2f} deg): mean RMS deg per class",
              "| class | " + " | ".join(names) + " |", "|---|" + "---|" * len(names)]
@@ -236,8 +247,8 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", default="report")
     ap.add_argument("--classes", default=",".join(CLASSES))
-    ap.add_argument("--vibrations", default=",".join(VIBRATIONS))
-    ap.add_argument("--rigs", default=",".join(r.name for r in RIGS))
+    ap.add_argument("--vibrations", help="none,idle,ride,harsh (default: each class's own)")
+    ap.add_argument("--rigs", help="A,B,C,D,E (default: each class's own: A-C, the widened classes A-E)")
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--json", type=Path, help="also write every case's numbers here")
     ap.add_argument("--lateral", type=float, default=0.0,
@@ -258,8 +269,10 @@ def main(argv: list[str] | None = None) -> int:
     if bad:
         print(f"comparison.run: unknown class {bad[0]!r} (known: {', '.join(CLASSES)})", file=sys.stderr)
         return 2
-    rigs = [r for r in RIGS if r.name in args.rigs.split(",")]
-    case_list = list(cases(seeds, args.classes.split(","), args.vibrations.split(","), rigs, args.lateral))
+    rigs = WIDE_RIGS if args.rigs is None else [r for r in WIDE_RIGS if r.name in args.rigs.split(",")]
+    vibrations = None if args.vibrations is None else args.vibrations.split(",")
+    case_list = list(cases(seeds, args.classes.split(","), vibrations, rigs, args.lateral))
+    rigs = [r for r in rigs if any(c.rig.name == r.name for c in case_list)]
     accel = {} if args.uncalibrated_accel else accel_calibrations(rigs)
     for name, a in accel.items():
         print(f"rig {name}: tiltcan calibrate --fit accel -> offset_x {a.offset_x:+.4f}, offset_y {a.offset_y:+.4f} m/s^2",

@@ -27,6 +27,8 @@ def _toml_value(value: object) -> str:
         return "true" if value else "false"
     if isinstance(value, str):
         return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(value, tuple):
+        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
     if isinstance(value, float):
         return repr(value)
     return str(value)
@@ -73,6 +75,8 @@ def _render(obj: object, path: str, lines: list[str]) -> None:
         doc = str(meta.get("doc", ""))
         unit = f" [{meta['unit']}]" if meta.get("unit") else ""
         allowed = _allowed(meta)
+        if hints[f.name] == bool | str:  # a switch with named modes
+            allowed = "true, false or " + ", ".join(map(str, meta["choices"]))  # type: ignore[arg-type]
         lines += _comment(doc + unit + (f"; {allowed}" if allowed else "") + ".")
         lines.append(f"{f.name} = {_toml_value(getattr(obj, f.name))}")
     for f in tables:

@@ -111,6 +111,15 @@ def _lookup(layers: list[_Layer], path: tuple[str, ...]) -> tuple[Any, str] | No
 def _coerce(f: dataclasses.Field, kind: type, value: Any, dotted: str, source: str) -> Any:
     meta = f.metadata
     where = f"{source}: '{dotted}'"
+    if typing.get_origin(kind) is tuple:  # a list of whole numbers (tuple[int, ...])
+        if not isinstance(value, (list, tuple)) or any(isinstance(v, bool) or not isinstance(v, int) for v in value):
+            raise ConfigError(f"{where} must be a list of whole numbers, not {value!r}")
+        return tuple(value)
+    if kind == bool | str:  # a switch with named modes besides true and false (choices)
+        choices = meta.get("choices") or ()
+        if isinstance(value, bool) or value in choices:
+            return value
+        raise ConfigError(f"{where} must be true, false or one of {', '.join(map(str, choices))}, not {value!r}")
     if kind is bool:
         if not isinstance(value, bool):
             raise ConfigError(f"{where} must be true or false, not {value!r}")
@@ -134,6 +143,8 @@ def _coerce(f: dataclasses.Field, kind: type, value: Any, dotted: str, source: s
         if choices and value not in choices:
             raise ConfigError(f"{where} is {value!r}; allowed: {', '.join(map(str, choices))}")
         return value
+    if meta.get("choices") and value not in meta["choices"]:
+        raise ConfigError(f"{where} is {value!r}; allowed: {', '.join(map(str, meta['choices']))}")
     lo, hi, unit = meta.get("min"), meta.get("max"), meta.get("unit", "")
     u = f" {unit}" if unit else ""
     if lo is not None and (value <= lo if meta.get("exclusive_min") else value < lo):
@@ -186,7 +197,18 @@ def load_settings(
         values = _nest(overrides)
         _check_keys(Settings, values, "", "command line")
         layers.append(_Layer("command line", values))
-    return _build(Settings, layers, ())
+    settings = _build(Settings, layers, ())
+    from tiltcan.vehicle.wiring import is_default, validate
+
+    if not is_default(settings):  # the vehicle DBC, the input map and the IDs, checked at start-up
+        validate(settings, lambda dotted: _source_of(layers, dotted))
+    return settings
+
+
+def _source_of(layers: list[_Layer], dotted: str) -> str:
+    """The layer a dotted key was set in, or the defaults."""
+    found = _lookup(layers, tuple(dotted.split(".")))
+    return found[1] if found is not None else "defaults"
 
 
 def describe(cls: type = Settings, prefix: str = "") -> list[tuple[str, Any, str, str]]:

@@ -48,13 +48,20 @@ class NonlinearPendulum:
 
     Heun's method per gyro sample, the rate linear in between, phi the newest encoder
     angle. Linearised it is :class:`PendulumModel`'s L psi_dd + K psi_d + psi = K theta_d + J theta_dd.
+
+    In a turn (docs/physics.md, V4-V6) the specific force at the pivot points at the apparent
+    vertical, tilted by ``beta`` (rad) from the vertical, with the magnitude ``fs`` = |f|/g
+    = 1/cos(beta): the gravity term -sin psi becomes -fs sin(psi - beta), so the swing follows
+    the apparent vertical through the pendulum's own dynamics (beta 0, fs 1: the terms above,
+    to the last bit). Both are held from the newest pendulum sample, as phi is.
     """
 
-    __slots__ = ("_k", "_l", "_j", "_klj", "psi", "_p", "_u", "_t", "started", "_trig")
+    __slots__ = ("_k", "_l", "_j", "_klj", "psi", "_p", "_u", "_t", "started", "_trig", "beta", "fs")
 
     def __init__(self, pendulum: PendulumSettings) -> None:
         self.configure(pendulum)
         self.psi = self._p = self._u = self._t = 0.0
+        self.beta, self.fs = 0.0, 1.0  # the apparent vertical (class docstring)
         self.started = False
         # (the encoder angle object cos/sin were computed for, cos phi, sin phi)
         self._trig: tuple[object, float, float] = (None, 1.0, 0.0)
@@ -67,7 +74,7 @@ class NonlinearPendulum:
         """(psi_d, p_d) of the docstring's equations; :meth:`step` has it written out twice."""
         k, j = self._k, self._j
         psi_d = (p + j * u * cphi) / self._l
-        return psi_d, -math.sin(psi) - k * (psi_d - u) - j * u * psi_d * sphi
+        return psi_d, -self.fs * math.sin(psi - self.beta) - k * (psi_d - u) - j * u * psi_d * sphi
 
     def step(self, t: float, rate_dps: float, phi_deg: float, restart: bool) -> None:
         u = rate_dps * DEG
@@ -78,19 +85,24 @@ class NonlinearPendulum:
             self._trig = (phi_deg, cphi, sphi)
         k, l, j = self._klj
         if restart or not self.started or l <= 0.0:
-            self.psi = math.asin(max(-1.0, min(1.0, k * u)))  # steady state for this rate
+            fs, beta = self.fs, self.beta
+            if fs == 1.0 and beta == 0.0:
+                self.psi = math.asin(max(-1.0, min(1.0, k * u)))  # steady state for this rate
+            else:  # ... about the apparent vertical
+                self.psi = beta + math.asin(max(-1.0, min(1.0, k * u / fs)))
             self._p = -j * u * cphi
             self._u, self._t, self.started = u, t, True
             return
         h = t - self._t
         psi, p, u0 = self.psi, self._p, self._u
+        fs, beta = self.fs, self.beta
         # Heun: _f at the start (rate u0) and at the Euler end point (rate u), written out
         ju0, ju = j * u0, j * u  # (j * u) * x, as j * u * x evaluates
         d1 = (p + ju0 * cphi) / l
-        e1 = -_sin(psi) - k * (d1 - u0) - ju0 * d1 * sphi
+        e1 = -fs * _sin(psi - beta) - k * (d1 - u0) - ju0 * d1 * sphi
         p1 = psi + h * d1
         d2 = (p + h * e1 + ju * cphi) / l
-        e2 = -_sin(p1) - k * (d2 - u) - ju * d2 * sphi
+        e2 = -fs * _sin(p1 - beta) - k * (d2 - u) - ju * d2 * sphi
         psi = psi + 0.5 * h * (d1 + d2)
         if not -3.0 < psi < 3.0:  # over the top (or a non-finite input): restart at the steady state
             self.started = False
@@ -199,17 +211,23 @@ class AdaptiveTilt:
         e.load(e.theta + k * (theta - e.theta), b, v_k * v_s / (v_k + v_s), 0.0,
                self._qg / seconds + self._qb * seconds)
 
-    def on_pendulum(self, t: float, phi: float) -> None:
+    def on_pendulum(self, t: float, phi: float, beta: float = 0.0, stiffness: float = 1.0,
+                    beta_lp: float = 0.0) -> None:
+        """An encoder sample (deg); in a turn with the apparent vertical's tilt ``beta`` (rad),
+        its stiffness |f|/g and LP(beta) (deg, V6) from :class:`~tiltcan.estimation.turn.TurnCompensation`:
+        the nonlinear model swings about the apparent vertical, the linear one adds LP(beta)."""
         self._phi = phi
+        nm = self.nmodel
+        nm.beta, nm.fs = beta, stiffness
         if self._still_on:
+            self.still.beta = beta
             self.still.on_pendulum(phi)
         if self._nonlinear:
-            nm = self.nmodel
             if not nm.started:
                 return
             psi = nm.psi * RAD  # psi_deg
         else:
-            psi = self.pmodel.psi_deg
+            psi = self.pmodel.psi_deg + beta_lp
             if psi != psi:
                 return
         if self.initialised and t < self._next:  # between updates (on_measurement's usual exit)

@@ -16,6 +16,7 @@ from tiltcan.estimation.adaptive import AdaptiveTilt
 from tiltcan.estimation.algorithms import accel_tilt, alg1, alg2, alg3
 from tiltcan.estimation.channels import GyroChannel, PendulumChannel
 from tiltcan.estimation.kalman import TiltKalman
+from tiltcan.estimation.mounting import MountingCompensation
 from tiltcan.estimation.output_filter import OutputFilter
 from tiltcan.estimation.pendulum_model import PendulumModel
 from tiltcan.estimation.settings import ESTIMATORS, MEASUREMENTS, EstimationSettings
@@ -102,6 +103,7 @@ class EstimatorBank:
         self._pmodel = PendulumModel(settings.pendulum)
         self._filter: OutputFilter | None = None
         self.turn: TurnCompensation | None = None  # VehicleSpeed x YawRate (estimation.turn.enabled)
+        self.mounting: MountingCompensation | None = None  # the input stage for 3-D mounting errors (with turn)
         self._apply(settings)
         self.supervision_updates = 0
         self.supervision_cost = _NAN
@@ -133,12 +135,18 @@ class EstimatorBank:
         # the adaptive estimator runs only as the primary (no cost to the other configurations)
         self._run_adaptive = s.primary == "adaptive"
         self._pmodel.configure(s.pendulum)
-        if not s.turn.enabled:
+        if not s.turn.on:
             self.turn = None
-        elif self.turn is None:
-            self.turn = TurnCompensation(s.turn, s.pendulum)
-        else:
+        elif self.turn is not None:
             self.turn.configure(s.turn, s.pendulum)
+        elif not s.turn.auto:  # true: from the start; auto: at the first speed or yaw sample (_turn_on)
+            self.turn = TurnCompensation(s.turn, s.pendulum)
+        if not (s.turn.on and s.mounting.active):
+            self.mounting = None
+        elif self.mounting is None:
+            self.mounting = MountingCompensation(s.mounting, s.pendulum)
+        else:
+            self.mounting.configure(s.mounting, s.pendulum)
         of = s.output_filter
         if not of.enabled:
             self._filter = None
@@ -173,10 +181,12 @@ class EstimatorBank:
             return
         if self._filter is not None:
             self._filter.advance(t, self._held())
-        pch.push(t, phi_deg)
         turn = self.turn
+        if self.mounting is not None:  # a yawed hinge's braking swing (M1)
+            phi_deg = self.mounting.pendulum(t, phi_deg, turn.beta_lp if turn is not None else 0.0)
+        pch.push(t, phi_deg)
         if turn is not None:  # the apparent vertical's tilt: beta for inversions, LP(beta) for the model
-            turn.advance(t, self._kalman.angle)
+            turn.advance(t, phi_deg)
             beta, beta_lp = turn.beta, turn.beta_lp
         alg = self._alg
         phi_d, phi_dd = pch.phi_d, pch.phi_dd
@@ -204,7 +214,10 @@ class EstimatorBank:
         if c1:
             self._asin_saturated = True
         if self._run_adaptive:
-            self._adaptive.on_pendulum(t, phi_deg)
+            if turn is None:
+                self._adaptive.on_pendulum(t, phi_deg)
+            else:  # its model swings about the apparent vertical
+                self._adaptive.on_pendulum(t, phi_deg, turn.beta_rad, turn.stiffness, beta_lp)
         i = self._z_index
         if turn is not None:
             alg[0] += beta
@@ -222,6 +235,8 @@ class EstimatorBank:
             return
         if self._filter is not None:
             self._filter.advance(t, self._held())
+        if self.mounting is not None:  # a tilted gyro's yaw cross-talk (M3)
+            rate_dps = self.mounting.gyro(t, rate_dps)
         gch.push(t, rate_dps)
         kalman = self._kalman
         kalman.on_gyro(t, rate_dps, gch.gap)
@@ -247,15 +262,30 @@ class EstimatorBank:
         if self._z_accel:
             self._kalman.on_measurement(t, theta)
 
+    def _turn_on(self) -> TurnCompensation | None:
+        """The compensator; under ``auto`` made at the first vehicle sample (before it the bank
+        is exactly the pendulum-only one)."""
+        turn = self.turn
+        if turn is None and self._settings.turn.on:
+            s = self._settings
+            turn = self.turn = TurnCompensation(s.turn, s.pendulum)
+        return turn
+
     def on_speed(self, t: float, speed_mps: float) -> None:
-        """VehicleSpeed sample (m/s); used only with ``estimation.turn.enabled``."""
-        if self.turn is not None:
-            self.turn.on_speed(t, speed_mps)
+        """VehicleSpeed sample (m/s); ignored with ``estimation.turn.enabled`` false."""
+        turn = self.turn if self.turn is not None else self._turn_on()
+        if turn is not None:
+            turn.on_speed(t, speed_mps)
+        if self.mounting is not None:
+            self.mounting.on_speed(t, speed_mps)
 
     def on_yaw(self, t: float, yaw_dps: float) -> None:
-        """YawRate sample (deg/s, body up axis); used only with ``estimation.turn.enabled``."""
-        if self.turn is not None:
-            self.turn.on_yaw(t, yaw_dps)
+        """YawRate sample (deg/s, body up axis); ignored with ``estimation.turn.enabled`` false."""
+        turn = self.turn if self.turn is not None else self._turn_on()
+        if turn is not None:
+            turn.on_yaw(t, yaw_dps)
+        if self.mounting is not None:
+            self.mounting.on_yaw(t, yaw_dps)
 
     # -- outputs ------------------------------------------------------------------
 

@@ -92,12 +92,23 @@ class OutputFilterSettings:
 class TurnSettings:
     """Turn compensation by VehicleSpeed x YawRate (docs/physics.md, "On a moving vehicle")."""
 
-    enabled: bool = setting(
-        False,
-        doc="VehicleSpeed and YawRate are configured inputs: correct the apparent vertical the pendulum, "
-            "the accelerometer and the Kalman measurement see in a turn by the centripetal term v r; "
-            "false = OFF, the pendulum-only behaviour (DiagTurnCompensation OFF)",
+    enabled: bool | str = setting(
+        "auto", choices=("auto",),
+        doc="correct the apparent vertical the pendulum, the accelerometer and every estimator see in a "
+            "turn by the centripetal term v r of VehicleSpeed x YawRate. auto: on once either input has "
+            "been received (ACTIVE while both are fresh and plausible, else NO_INPUTS), OFF and exactly "
+            "the pendulum-only behaviour while neither ever was (a rig); true: expected from the start "
+            "(NO_INPUTS until they come); false = OFF, the inputs ignored (DiagTurnCompensation OFF)",
     )
+
+    @property
+    def on(self) -> bool:
+        """Compensation may run (``auto`` or true)."""
+        return self.enabled is not False
+
+    @property
+    def auto(self) -> bool:
+        return self.enabled == "auto"
     speed_lag_s: float = setting(
         0.01, unit="s", min=0.0, max=1.0,
         doc="lag of the speed signal behind the wheel (averaging, filtering, latency); the speed is "
@@ -192,6 +203,39 @@ class StillSettings:
 
 
 @dataclass(frozen=True)
+class MountingSettings:
+    """3-D mounting errors compensated at the estimators' input (estimation/mounting.py; docs/physics.md
+    M1-M4). Used only with the vehicle inputs (``estimation.turn.enabled``)."""
+
+    yaw_crosstalk: float = setting(
+        0.0, unit="deg/s per deg/s", min=-0.3, max=0.3,
+        doc="c: the roll gyro's yaw cross-talk, G - c YawRate is what the estimators see "
+            "(sin of the gyro's tilt toward the yaw axis: 0.0175 per deg); the start value of the "
+            "online identification",
+    )
+    identify_crosstalk: bool = setting(
+        False, doc="identify c online from turns (gyro against the pendulum + apparent vertical, 2 s windows); "
+                   "off by default: the batch engine does not model the mounting stage yet, so with any of "
+                   "this table's settings in use `process` runs the streaming pipeline (same bytes, slower)",
+    )
+    crosstalk_sigma: float = setting(
+        0.0015, unit="deg/s per deg/s", min=0.0, exclusive_min=True, max=0.3,
+        doc="the identified c replaces yaw_crosstalk once its 1-sigma uncertainty is below this "
+            "(0.0015 = 0.03 deg/s at a 19 deg/s turn; after ~3 turns of 10 s)",
+    )
+    hinge_yaw: float = setting(
+        0.0, unit="deg", min=-15.0, max=15.0,
+        doc="the pendulum hinge's yaw off the roll axis (tiltcan calibrate --hinge LOG, on a log with "
+            "stops): braking swings the pendulum by -atan(tan(hinge_yaw) (-v')/g), removed from it",
+    )
+
+    @property
+    def active(self) -> bool:
+        """Any correction configured: the bank runs the mounting stage (with the vehicle inputs)."""
+        return self.identify_crosstalk or self.yaw_crosstalk != 0.0 or self.hinge_yaw != 0.0
+
+
+@dataclass(frozen=True)
 class EstimationSettings:
     primary: str = setting("adaptive", choices=ESTIMATORS, doc="estimator sent as TiltAngle")
     gap_s: float = setting(
@@ -212,3 +256,4 @@ class EstimationSettings:
     turn: TurnSettings = field(default_factory=TurnSettings)
     accel: AccelSettings = field(default_factory=AccelSettings)
     still: StillSettings = field(default_factory=StillSettings)
+    mounting: MountingSettings = field(default_factory=MountingSettings)

@@ -52,6 +52,7 @@ class StillFusion:
     """Feed :meth:`on_accel` and :meth:`on_gyro`; read :attr:`still`, :attr:`angle`, :attr:`bias`."""
 
     def __init__(self, still: StillSettings, accel: AccelSettings) -> None:
+        self.beta = 0.0  # rad: the apparent vertical's tilt in a turn (set by AdaptiveTilt.on_pendulum)
         self.configure(still, accel)
         self.exit_state: tuple[float, float, float, float] | None = None
         self.reset()
@@ -108,6 +109,10 @@ class StillFusion:
             return
         ax -= self._ox
         ay -= self._oy
+        b = self.beta
+        if b:  # in a turn: rotated by beta, so that eq. 1 of the means is against the vertical
+            c, sn = math.cos(b), math.sin(b)
+            ax, ay = ax * c + ay * sn, ay * c - ax * sn
         a = self._ba
         a[0] += ax
         a[1] += ay

@@ -5,7 +5,13 @@ by the apparent-vertical angle
 
     beta = atan(v r / g - J r^2 sin theta),   r = YawRate / cos(theta),  J = l12 / g     (V5)
 
-(the yaw gyro on the leaned body sees the turn rate r times cos(theta)). The pendulum,
+(the yaw gyro on the leaned body sees the turn rate r times cos(theta)). theta here is
+the compensator's own lean estimate, from its inputs alone: the encoder angle phi (the tilt
+against the apparent vertical, theta - beta, plus the swing) low-passed over ``_LEAN_TAU_S``,
+plus the beta of the previous pendulum sample. It depends on no estimator, so every primary
+gets the same beta, and the batch engine computes it ahead of the estimators (its error
+enters only through cos/sin: a 1 deg error moves beta by ~0.1 deg at 19 deg of lean, and
+the low-passed phi is within a few hundredths of a degree of theta - beta). The pendulum,
 the accelerometer and every estimator built on them measure the tilt against that
 direction, theta - beta. Linearised about the apparent vertical, the pendulum's
 equation gives (V6)
@@ -40,6 +46,7 @@ _FORCE_PERSIST_S = 0.5  # a mismatch must last this long to count
 _STRAIGHT_ACCEL = 0.7  # m/s^2: below this centripetal |f| ~ g (within 0.025 m/s^2): learn the reference
 _G_REF_TAU_S = 5.0
 _STANDSTILL_S = 0.5  # speed 0 for this long: the yaw rate is its bias
+_LEAN_TAU_S = 0.1  # the encoder angle's low-pass for the lean estimate (module docstring)
 
 
 class _SecondOrderLP:
@@ -97,6 +104,10 @@ class TurnCompensation:
         self.yaw_bias = 0.0  # deg/s, the mean yaw rate over the last standstill
         self.beta = 0.0  # deg, 0 while inactive
         self.beta_lp = 0.0
+        self.beta_rad = 0.0  # beta in rad, and the stiffness s = |f|/g = 1/cos(beta) (V6)
+        self.stiffness = 1.0
+        self._phi_lp = math.nan  # the encoder angle low-passed (nan: restart at the next sample)
+        self._phi_t = -math.inf
         self.active = False
         self.configure(settings, pendulum)
 
@@ -167,13 +178,21 @@ class TurnCompensation:
         stale = self.settings.stale_s
         return t - self._v_t <= stale and t - self._r_t <= stale
 
-    def advance(self, t: float, theta_deg: float) -> None:
-        """beta and LP(beta) at time ``t`` (a pendulum sample), with the current tilt estimate."""
+    def advance(self, t: float, phi_deg: float) -> None:
+        """beta and LP(beta) at time ``t``, a pendulum sample reading ``phi_deg``."""
         s = self.settings
         if not self.fresh(t):
             self._pred, self._force_bad, self._mismatch_since = math.nan, False, math.nan
+            self._phi_lp = math.nan
             self._off()
             return
+        lp = self._phi_lp
+        if lp != lp:
+            lp = phi_deg
+        else:
+            lp += min((t - self._phi_t) / _LEAN_TAU_S, 1.0) * (phi_deg - lp)
+        self._phi_lp, self._phi_t = lp, t
+        theta_deg = lp + self.beta  # the lean: against the apparent vertical, plus beta (docstring)
         cos_t = math.cos(theta_deg * DEG) if theta_deg == theta_deg else 1.0
         r = (self._r - self.yaw_bias) * DEG / max(cos_t, _MAX_COS_TILT)  # turn rate about the vertical, rad/s
         v = max(self._v + self._slope * (s.speed_lag_s + t - self._v_t), 0.0)  # speed now
@@ -189,8 +208,9 @@ class TurnCompensation:
         sin_t = math.sin(theta_deg * DEG) if theta_deg == theta_deg else 0.0
         b = centripetal / G - self._j * r * r * sin_t  # V5: tan(beta)
         beta = math.atan(b)
-        self.beta = beta * RAD
-        self.beta_lp = self._lp.step(t, beta, math.sqrt(1.0 + b * b)) * RAD  # V6
+        stiffness = math.sqrt(1.0 + b * b)
+        self.beta, self.beta_rad, self.stiffness = beta * RAD, beta, stiffness
+        self.beta_lp = self._lp.step(t, beta, stiffness) * RAD  # V6
         self.active = True
 
     def _check_force(self, t: float, centripetal: float) -> None:
@@ -210,10 +230,11 @@ class TurnCompensation:
         dt = t - self._pred_t
         self._pred += min(dt / _FORCE_TAU_S, 1.0) * (abs(centripetal) - self._pred)
         self._pred_t = t
-        measured = math.hypot(self._fx, self._fy)
-        if self._pred < _STRAIGHT_ACCEL:
-            self._g_ref += min(dt / _G_REF_TAU_S, 1.0) * (measured - self._g_ref)
-        bad = abs(measured - math.hypot(self._g_ref, self._pred)) > limit
+        fx, fy, g_ref, pred = self._fx, self._fy, self._g_ref, self._pred
+        measured = math.sqrt(fx * fx + fy * fy)  # (not math.hypot: its own algorithm, no C twin)
+        if pred < _STRAIGHT_ACCEL:
+            g_ref = self._g_ref = g_ref + min(dt / _G_REF_TAU_S, 1.0) * (measured - g_ref)
+        bad = abs(measured - math.sqrt(g_ref * g_ref + pred * pred)) > limit
         if bad == self._force_bad:
             self._mismatch_since = math.nan
         elif self._mismatch_since != self._mismatch_since:
@@ -225,7 +246,8 @@ class TurnCompensation:
                 self.counts["force_mismatch"] += 1
 
     def _off(self) -> None:
-        self.beta = self.beta_lp = 0.0
+        self.beta = self.beta_lp = self.beta_rad = 0.0
+        self.stiffness = 1.0
         self.active = False
         self._lp.started = False  # restart at the current beta when the inputs return
 

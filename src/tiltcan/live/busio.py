@@ -90,9 +90,16 @@ def classify(exc: BaseException, sending: bool = False) -> Fault:
     return Fault.OTHER
 
 
-def receive_filters(ids: Iterable[int]) -> list[dict]:
-    """Kernel receive filters passing exactly ``ids`` (11-bit, data frames)."""
-    return [{"can_id": i, "can_mask": 0x7FF, "extended": False} for i in sorted(ids)]
+def receive_filters(ids: Iterable[object]) -> list[dict]:
+    """Kernel receive filters passing exactly ``ids``: 11-bit IDs (data frames), or the input
+    map's filters (:class:`tiltcan.vehicle.inputmap.KernelFilter`: 29-bit IDs, J1939 PGNs)."""
+    out = []
+    for i in ids:
+        if isinstance(i, int):
+            out.append({"can_id": i, "can_mask": 0x7FF, "extended": False})
+        else:
+            out.append(i.as_python_can())  # type: ignore[attr-defined]
+    return sorted(out, key=lambda f: (f["extended"], f["can_id"]))
 
 
 def default_factory(settings: BusSettings, filters: list[dict]) -> can.BusABC:
@@ -132,14 +139,16 @@ class BusManager:
     def __init__(
         self,
         settings: BusSettings,
-        input_ids: Iterable[int],
+        input_ids: Iterable[object],
         clock: Clock,
         min_s: float = 0.1,
         max_s: float = 1.0,
         factory: BusFactory = default_factory,
+        extra_filters: Iterable[dict] = (),
     ) -> None:
         self.settings = settings
-        self.filters = receive_filters(input_ids)
+        self.extra_filters = list(extra_filters)  # the output profiles' (J1939 Requests, CANopen NMT/SDO...)
+        self.filters = receive_filters(input_ids) + self.extra_filters
         self.clock = clock
         self.min_s = min_s
         self.max_s = max_s
@@ -175,7 +184,7 @@ class BusManager:
             raise BusError(f"cannot open CAN bus {self.name}: {_reason(exc)}") from exc
         self._attach(self.bus)
         log.info("CAN bus %s open, receiving IDs %s%s", self.name,
-                 " ".join(f"0x{f['can_id']:03X}" for f in self.filters) or "none",
+                 " ".join(f"0x{f['can_id']:03X}" + ("/x" if f.get("extended") else "") for f in self.filters) or "none",
                  f"; batch receive, SO_RCVBUF {self.rcvbuf} bytes" if self.raw else "")
 
     def _attach(self, bus: can.BusABC) -> None:
@@ -265,8 +274,8 @@ class BusManager:
         out.frames = [rawcan.message(*f) for f in kept]
         return out
 
-    def set_input_ids(self, ids: Iterable[int]) -> None:
-        self.filters = receive_filters(ids)
+    def set_input_ids(self, ids: Iterable[object]) -> None:
+        self.filters = receive_filters(ids) + self.extra_filters
         if self.bus is not None:
             self.bus.set_filters(self.filters)
 

@@ -70,7 +70,7 @@ class Daemon:
         if pipeline is None:
             from tiltcan.pipeline import Pipeline
 
-            pipeline = Pipeline(settings, supervision=supervision_io)
+            pipeline = Pipeline(settings, supervision=supervision_io, profile_store=profile_store(settings, state_path))
         self.settings = settings
         self._reload_fn = reload
         self.pipeline = pipeline
@@ -78,7 +78,10 @@ class Daemon:
         self.timebase = TimeBase(self.clock)
         d = settings.daemon
         self.input_ids = frozenset(pipeline.input_ids)
-        self.bus = BusManager(settings.bus, self.input_ids, self.clock, d.reconnect_min_s, d.reconnect_max_s, bus_factory)
+        self.extended_inputs = pipeline.extended_inputs  # J1939 / 29-bit vehicle messages in the map
+        profiles = getattr(pipeline, "profiles", None)
+        self.bus = BusManager(settings.bus, pipeline.kernel_filters, self.clock, d.reconnect_min_s, d.reconnect_max_s,
+                              bus_factory, profiles.filters if profiles is not None else ())
         self.scheduler = Scheduler(pipeline, self.clock, d.overrun_ms / 1000.0, d.pre_drain_ms / 1000.0)
         self.counters = LiveCounters()
         self.load = LoadMeter()
@@ -90,6 +93,7 @@ class Daemon:
         self.exit_reason = ""
         self._reported_reasons: dict[str, int] = {}
         self.ready = threading.Event()  # set once READY=1 would be sent (tests wait on it)
+        self.pipeline_profiles = profiles
 
     # -- control (signal handlers and tests) --------------------------------------
     def request_stop(self) -> None:
@@ -170,7 +174,10 @@ class Daemon:
             self.bus.close()
             self.notifier.close()
         if code == 0:
-            log.info("stopped")
+            c = self.counters
+            # what reached the socket: with the kernel filters a car's other frames never do
+            log.info("stopped: %d input frames received, %d frames ignored, %d error frames", c.rx, c.ignored,
+                     c.error_frames)
         return code
 
     def _turn(self) -> None:
@@ -207,6 +214,8 @@ class Daemon:
             except Exception as exc:  # one bad frame must not cost the turn; logged and counted
                 self._unexpected(exc, "handling a frame")
         load.frames_in += got.read
+        if self.pipeline_profiles is not None:
+            self._send(self.pipeline.take_profile_frames())  # answers (J1939 Requests, SDO) at once
 
     def _handle(self, msg: can.Message) -> None:
         c = self.counters
@@ -216,8 +225,13 @@ class Daemon:
                 c.error_classes[name] = c.error_classes.get(name, 0) + 1
             self.pipeline.note_bus_error(msg)
             return
-        if msg.arbitration_id not in self.input_ids or msg.is_extended_id:
-            c.ignored += 1
+        if (not self.extended_inputs) if msg.is_extended_id else msg.arbitration_id not in self.input_ids:
+            profiles = self.pipeline_profiles
+            if profiles is not None and profiles.wants(msg):  # J1939 Requests and claims, CANopen NMT/SYNC/SDO
+                msg.timestamp = self.timebase.to_monotonic(msg.timestamp)
+                self.pipeline.feed(msg)
+                return
+            c.ignored += 1  # the kernel filters pass only inputs: an unfiltered bus (a test's) does not
             return
         c.rx += 1
         msg.timestamp = self.timebase.to_monotonic(msg.timestamp)
@@ -303,11 +317,21 @@ class Daemon:
         ids = frozenset(self.pipeline.input_ids)
         if ids != self.input_ids:
             self.input_ids = ids
-            self.bus.set_input_ids(ids)
+            self.bus.set_input_ids(self.pipeline.kernel_filters)
         self.counters.reloads += 1
         log.info("reloaded configuration")
         self.notifier.ready(status_line(self))
         return True
+
+
+def profile_store(settings: Settings, state_path: Path | None) -> Path | None:
+    """Where CANopen's 0x1010 stores: ``profiles.canopen.store_file``, else beside ``--state``."""
+    c = settings.profiles.canopen
+    if c.store_file:
+        return Path(c.store_file)
+    if state_path is None:
+        return None
+    return state_path.parent / f"{settings.bus.channel}.canopen.toml"
 
 
 def _bus_diff(old: Any, new: Any) -> str:

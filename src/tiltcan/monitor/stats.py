@@ -110,6 +110,7 @@ class Snapshot:
     messages: tuple[MessageRow, ...]
     signals: dict[str, tuple[SignalRow, ...]]  # by group, DBC order
     history: dict[str, tuple[tuple[float, ...], tuple[float, ...]]]  # name -> (t, value), t in frame time
+    profiles: tuple[str, ...] = ()  # the J1939/CANopen profile frames seen, decoded (tiltcan.monitor.profiles)
 
     def message(self, name: str) -> MessageRow:
         return next(m for m in self.messages if m.name == name)
@@ -165,6 +166,9 @@ class BusStats:
         self.error_frames = 0
         self.started: float | None = None
         self.tiltcan_rx: float | None = None
+        from tiltcan.monitor.profiles import ProfileWatch
+
+        self.profiles = ProfileWatch()
 
     def start(self, now: float) -> None:
         """The monitoring began at ``now`` (elapsed time counts from here, not from the first frame)."""
@@ -181,6 +185,8 @@ class BusStats:
             return
         state = None if msg.is_extended_id or msg.is_remote_frame else self._by_id.get(msg.arbitration_id)
         if state is None:
+            if not msg.is_remote_frame and self.profiles.feed(msg):
+                return
             self.unknown_frames += 1
             return
         t = msg.timestamp
@@ -260,6 +266,7 @@ class BusStats:
             messages=rows,
             signals={g: tuple(v) for g, v in signals.items() if v},
             history={n: (tuple(t for t, _ in h), tuple(v for _, v in h)) for n, h in self.history.items()},
+            profiles=self.profiles.summary(),
         )
 
     def _row(self, s: _Message, now: float) -> MessageRow:

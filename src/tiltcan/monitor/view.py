@@ -212,7 +212,7 @@ def side_by_side(blocks: list[list[Text]], gap: int = 3) -> list[Text]:
 
 def render(snap: Snapshot, bus: BusLine, truth: Truth | None = None) -> RenderableType:
     head = Text(f"tiltcan monitor  {bus.name}  {snap.elapsed_s:5.1f} s  {snap.frames} frames"
-                f"  ({snap.unknown_frames} not in the DBC, {snap.error_frames} error frames)", style="bold")
+                f"  ({snap.unknown_frames} ignored: not tiltcan's (other nodes, extended, remote), {snap.error_frames} error frames)", style="bold")
     if bus.recording:
         head.append(f"  recording -> {bus.recording}", style="cyan")
     state, style = tiltcan_state(snap)
@@ -225,6 +225,7 @@ def render(snap: Snapshot, bus: BusLine, truth: Truth | None = None) -> Renderab
     blocks = [left] + [groups.pop(g) for g in list(groups)]
     lines = [head, status, Text()] + estimate_lines(snap, truth) + [Text()] + message_lines(snap) + [Text()]
     lines += side_by_side(blocks)
+    lines += [Text(p) for p in snap.profiles]  # J1939 / CANopen profile frames (issue 22)
     return Text("\n").join(lines)
 
 
@@ -257,4 +258,5 @@ def plain_line(snap: Snapshot, bus: BusLine, truth: Truth | None = None) -> str:
     inputs = [f"{m.name}={m.rate_hz:.0f}Hz" for m in snap.messages
               if m.group == "inputs" and m.frames and m.rate_hz and (m.age_s or 0) < 1.0]
     parts.append("inputs: " + (" ".join(inputs) if inputs else "none"))
+    parts += [f"| {p}" for p in snap.profiles]
     return " ".join(parts)

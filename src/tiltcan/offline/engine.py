@@ -22,6 +22,8 @@ from tiltcan.offline.frames import FrameArrays
 from tiltcan.offline.inputs import InputResult, run_inputs
 from tiltcan.offline.readers import read_arrays
 from tiltcan.offline.plan import BatchPlan
+from tiltcan.offline.turn import TurnTrace, turn_pass
+from tiltcan.pipeline.turn import ACTIVE, NO_INPUTS, OFF
 from tiltcan.offline.wirevec import MessageLayout, clamp, crc8
 from tiltcan.pipeline.inputs import DEADLINE_PERIODS, INPUT_MESSAGE
 from tiltcan.pipeline.tables import ALGORITHM_SIGNALS
@@ -104,7 +106,8 @@ def run_arrays(fa: FrameArrays, settings: "Settings", pipe: BatchPlan | None = N
     inputs = run_inputs(fa, pipe)
     tick_t, fed, rows = ticks(pipe, fa, inputs.start)
     n_ticks = tick_t.size
-    est, asin, used = sample_estimates(settings.estimation, inputs.streams, fed, estimators)
+    turn = turn_pass(settings.estimation, inputs.streams, int(fed[-1]) if n_ticks else 0)
+    est, asin, used = sample_estimates(settings.estimation, inputs.streams, fed, estimators, turn)
     inputs.estimators = used
     started = float(fa.t[inputs.start]) if inputs.start is not None else 0.0
     missing, seen = {}, {}
@@ -121,9 +124,12 @@ def run_arrays(fa: FrameArrays, settings: "Settings", pipe: BatchPlan | None = N
             deadline = np.where(np.isnan(period), state.default_deadline, DEADLINE_PERIODS * period)
         missing[name] = tick_t - last > deadline
     primary = est[:, _F[settings.estimation.primary]] if n_ticks else np.zeros(0)
-    status = _status(pipe, primary, missing, seen, n_ticks)
+    turn_code, turn_degraded = _turn_state(settings.estimation.turn.moving_speed, turn, fed, missing)
+    if turn is not None:  # the pipeline's report: implausible samples by kind, as at the last tick
+        inputs.reasons.update({f"turn compensation: {k}": n for k, n in turn.counts.items() if n})
+    status = _status(pipe, primary, missing, seen, n_ticks, turn_degraded)
     cum = {k: _sum_before(v, fed) for k, v in inputs.events.items()}
-    ctx = _Context(pipe, est, status, primary, missing, seen, cum, asin)
+    ctx = _Context(pipe, est, status, primary, missing, seen, cum, asin, turn_code)
     return _encode(pipe, tick_t, rows, ctx), inputs
 
 
@@ -134,7 +140,21 @@ def _sum_before(v: np.ndarray, fed: np.ndarray) -> np.ndarray:
     return np.concatenate(([0], np.cumsum(v[nz])))[np.searchsorted(nz, fed, side="left")]
 
 
-def _status(pipe: BatchPlan, primary: np.ndarray, missing: dict, seen: dict, n: int) -> np.ndarray:
+def _turn_state(moving_speed: float, turn: TurnTrace | None, fed: np.ndarray,
+                missing: dict) -> tuple[np.ndarray, np.ndarray]:
+    """pipeline.turn.turn_state per tick: (DiagTurnCompensation, TiltStatus must say DEGRADED)."""
+    if turn is None:
+        return np.full(fed.size, OFF, dtype=np.int64), np.zeros(fed.size, dtype=bool)
+    made, active, speed = turn.after(fed)
+    on = active & ~missing["speed"] & ~missing["yaw"]
+    code = np.where(~made, OFF, np.where(on, ACTIVE, NO_INPUTS))
+    with np.errstate(invalid="ignore"):
+        moving = ~(speed <= moving_speed)  # never seen (nan): it may be moving
+    return code, made & ~on & moving
+
+
+def _status(pipe: BatchPlan, primary: np.ndarray, missing: dict, seen: dict, n: int,
+            turn_degraded: np.ndarray) -> np.ndarray:
     """Pipeline._update_status per tick: INIT until the needed inputs came and the primary is
     finite, then INVALID / DEGRADED / OK."""
     needed, optional = pipe.needed, pipe.optional
@@ -150,7 +170,7 @@ def _status(pipe: BatchPlan, primary: np.ndarray, missing: dict, seen: dict, n: 
     for name in optional:
         lacks_optional |= missing[name]
     status = np.where(lacks_needed | ~finite, TILT_STATUS["INVALID"],
-                      np.where(lacks_optional, TILT_STATUS["DEGRADED"], TILT_STATUS["OK"]))
+                      np.where(lacks_optional | turn_degraded, TILT_STATUS["DEGRADED"], TILT_STATUS["OK"]))
     return np.where(initialised, status, TILT_STATUS["INIT"])
 
 
@@ -164,6 +184,7 @@ class _Context:
     seen: dict
     cum: dict
     asin: np.ndarray
+    turn: np.ndarray  # DiagTurnCompensation per tick
 
 
 def _signals(name: str, j: np.ndarray, diag_asin: np.ndarray | None, ctx: _Context) -> dict[str, np.ndarray]:
@@ -199,7 +220,7 @@ def _signals(name: str, j: np.ndarray, diag_asin: np.ndarray | None, ctx: _Conte
             "DiagLoopOverrun": zero,
             "DiagPotTimeout": (ctx.seen["pot"][j] & miss["pot"][j]).astype(np.float64),
             "DiagGyroBias": est[j, _F["gyro_bias"]],
-            "DiagTurnCompensation": zero,  # OFF: the batch path runs only with turn compensation off
+            "DiagTurnCompensation": ctx.turn[j].astype(np.float64),
             "DiagInvalidFrames": np.minimum(c["invalid_frames"][j], 0xFFFF).astype(np.float64),
             "DiagBusErrors": np.minimum(c["bus_errors"][j], 0xFF).astype(np.float64),
             "DiagTxDropped": zero,
@@ -209,6 +230,11 @@ def _signals(name: str, j: np.ndarray, diag_asin: np.ndarray | None, ctx: _Conte
             "DiagFramesInRate": np.full(j.size, np.nan),
             "DiagCpuLoad": np.full(j.size, np.nan),
             "DiagTickLateP99": np.full(j.size, np.nan),
+            "DiagSpeedTimeout": (ctx.seen["speed"][j] & miss["speed"][j]).astype(np.float64),
+            "DiagYawTimeout": (ctx.seen["yaw"][j] & miss["yaw"][j]).astype(np.float64),
+            "DiagInputChecksum": np.minimum(c["input_checksum"][j], 0xFFFF).astype(np.float64),
+            "DiagInputCounter": np.minimum(c["input_counter"][j], 0xFFFF).astype(np.float64),
+            "DiagInputQuality": np.minimum(c["input_quality"][j], 0xFFFF).astype(np.float64),
         }
     if name.startswith("TiltParams"):
         return {"ParamK": est[j, _F["k"]], "ParamL": est[j, _F["l"]], "ParamM": est[j, _F["m"]],
@@ -270,14 +296,20 @@ STAGES = 3  # read, run, write: what ``progress`` counts
 def batch_models(settings: "Settings") -> bool:
     """True when the batch path models everything ``settings`` switch on.
 
-    Live supervision (it changes the parameters mid-log) and turn compensation (the
-    optional vehicle inputs) are not in the batch twins: with either on, the batch engine
-    runs the streaming pipeline instead, so the bytes stay the same. (The ``adaptive``
-    primary is: its twin runs the streaming estimator object, estimation/batch/adaptive.py.)"""
+    Live supervision (it changes the parameters mid-log) is not in the batch twins: with it
+    on, the batch engine runs the streaming pipeline instead, so the bytes stay the same.
+    (The ``adaptive`` primary is: its twin runs the streaming estimator object,
+    estimation/batch/adaptive.py; so is turn compensation: tiltcan.offline.turn.)
+    Nor are the J1939 and CANopen output profiles (their nodes answer the log's requests
+    frame by frame) or a tiltcan profile switched off: the streaming pipeline runs them."""
     from tiltcan.estimation.batch import ANGLES
 
-    e = settings.estimation
-    return not settings.supervision.enabled and not e.turn.enabled and e.primary in ANGLES
+    e, p = settings.estimation, settings.profiles
+    if p.j1939.enabled or p.canopen.enabled or not p.tiltcan:
+        return False
+    if e.turn.on and e.mounting.active:  # the mounting stage (estimation/mounting.py) has no batch twin
+        return False
+    return not settings.supervision.enabled and e.primary in ANGLES
 
 
 def process_log_batch(source: Path | str, target: Path | str, settings: "Settings",

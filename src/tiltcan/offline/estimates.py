@@ -29,11 +29,13 @@ from tiltcan.estimation import EstimatorBank, Estimates
 
 if TYPE_CHECKING:
     from tiltcan.estimation.batch import BatchInputs
+    from tiltcan.offline.turn import TurnTrace
     from tiltcan.estimation.settings import EstimationSettings
     from tiltcan.offline.inputs import InputStream
 
 FIELDS = Estimates._fields
 _KIND = {"pendulum": 0, "gyro": 1, "accel": 2}
+_VEHICLE = {"speed": (3, "VehicleSpeed"), "yaw": (4, "YawRate")}  # with turn compensation only
 TWIN_TOLERANCE_DEG = 1e-9  # tests/estimation/test_batch.py: twins vs the streaming bank
 _ENCODED = ("accel", "pendulum", "alg1", "alg2", "alg3", "kalman", "rate", "gyro_bias")
 # computed by the twins with the stream's own float operations (bit-identical, tested in
@@ -48,8 +50,9 @@ class _Events:
     index) and ``kind`` per event; each input's own arrays, and ``t``, ``a``, ``b`` merged
     (built on first use: only the stream replay reads them)."""
 
-    def __init__(self, streams: "dict[str, InputStream]") -> None:
+    def __init__(self, streams: "dict[str, InputStream]", vehicle: bool = False) -> None:
         self.inputs = []
+        kinds = dict(_KIND)
         for name in _KIND:
             s = streams[name]
             if name == "accel":
@@ -58,11 +61,15 @@ class _Events:
                 a = s.values["PendulumAngle" if name == "pendulum" else "GyroRate"]
                 b = None
             self.inputs.append((s.t, a, b))
-        sizes = [s.index.size for s in (streams[name] for name in _KIND)]
-        index = np.concatenate([streams[name].index for name in _KIND])
+        if vehicle:  # VehicleSpeed and YawRate for the bank's turn compensation (kinds 3, 4)
+            for name, (code, signal) in _VEHICLE.items():
+                self.inputs.append((streams[name].t, streams[name].values[signal], None))
+                kinds[name] = code
+        sizes = [s.index.size for s in (streams[name] for name in kinds)]
+        index = np.concatenate([streams[name].index for name in kinds])
         self._order = order = np.argsort(index, kind="stable")
         self.index = index[order]
-        self.kind = np.repeat(np.array(list(_KIND.values()), dtype=np.int8), sizes)[order]
+        self.kind = np.repeat(np.array(list(kinds.values()), dtype=np.int8), sizes)[order]
         self.row = np.concatenate([np.arange(n) for n in sizes])[order]  # row in its input's arrays
 
     def merged(self, k: int) -> np.ndarray:
@@ -74,20 +81,30 @@ class _Events:
         """The same as ``BatchInputs.from_events(kind, t, a, b)``: each input's rows as they came."""
         from tiltcan.estimation.batch import BatchInputs
 
+        from tiltcan.estimation.batch.inputs import OTHER
+
         (pt, pv, _), (gt, gv, _), (at, ax, ay) = (tuple(np.ascontiguousarray(x, dtype=np.float64)
-                                                       if x is not None else None for x in c) for c in self.inputs)
-        return BatchInputs(pt, pv, gt, gv, at, ax, ay, self.kind, self.row, np.empty(0))
+                                                       if x is not None else None for x in c) for c in self.inputs[:3])
+        other = self.kind > 2  # vehicle samples: events that change no estimate of the twins' bank
+        if not other.any():
+            return BatchInputs(pt, pv, gt, gv, at, ax, ay, self.kind, self.row, np.empty(0))
+        kind, row = self.kind.copy(), self.row.copy()
+        kind[other] = OTHER
+        row[other] = np.arange(int(other.sum()))
+        return BatchInputs(pt, pv, gt, gv, at, ax, ay, kind, row, self.merged(0)[other])
 
 
 def sample_estimates(settings: "EstimationSettings", streams: "dict[str, InputStream]",
-                     ticks_at: np.ndarray, engine: str = "auto") -> tuple[np.ndarray, np.ndarray, str]:
+                     ticks_at: np.ndarray, engine: str = "auto", turn: "TurnTrace | None" = None
+                     ) -> tuple[np.ndarray, np.ndarray, str]:
     """(estimates [n_ticks, len(FIELDS)], asin flag per tick, which engine gave them).
 
-    ``engine``: "auto" (twins when provably exact, else replay), "twins" or "replay"."""
-    ev = _Events(streams)
+    ``engine``: "auto" (twins when provably exact, else replay), "twins" or "replay".
+    ``turn``: the compensator's pass over the log (tiltcan.offline.turn), None when it never runs."""
+    ev = _Events(streams, vehicle=turn is not None)
     fed_before = np.searchsorted(ev.index, ticks_at, side="left")  # events fed before each tick
     if engine != "replay":
-        twin = _twins(settings, ev, fed_before)
+        twin = _twins(settings, ev, fed_before, turn)
         if twin is not None:
             last = -1 if engine == "twins" else _last_near_boundary(twin[0], _encoded(settings))
             if last < 0:
@@ -102,12 +119,13 @@ def sample_estimates(settings: "EstimationSettings", streams: "dict[str, InputSt
     return est, asin, "replay"
 
 
-def _twins(settings: "EstimationSettings", ev: _Events,
-           fed_before: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+def _twins(settings: "EstimationSettings", ev: _Events, fed_before: np.ndarray,
+           turn: "TurnTrace | None" = None) -> tuple[np.ndarray, np.ndarray] | None:
     from tiltcan.estimation.batch import VALUES, BatchBank
     from tiltcan.estimation.batch.result import take
 
     bank = BatchBank(ev.batch_inputs())
+    bank.turn = turn
     res = bank.run(settings, tuple(n for n in VALUES if n != "adaptive"))
     e = fed_before - 1
     seen = e >= 0
@@ -160,7 +178,7 @@ def _replay(settings: "EstimationSettings", ev: _Events, fed_before: np.ndarray)
     """The streaming bank fed the same samples; read at every tick."""
     bank = EstimatorBank(settings)
     kinds, ts, va, vb = ev.kind.tolist(), ev.merged(0).tolist(), ev.merged(1).tolist(), ev.merged(2).tolist()
-    on_p, on_g, on_a = bank.on_pendulum, bank.on_gyro, bank.on_accel
+    on_p, on_g, on_a, on_v, on_r = bank.on_pendulum, bank.on_gyro, bank.on_accel, bank.on_speed, bank.on_yaw
     estimates, take = bank.estimates, bank.take_asin_saturated
     out, flags = [], []
     e = 0
@@ -171,8 +189,12 @@ def _replay(settings: "EstimationSettings", ev: _Events, fed_before: np.ndarray)
                 on_p(ts[e], va[e])
             elif k == 1:
                 on_g(ts[e], va[e])
-            else:
+            elif k == 2:
                 on_a(ts[e], va[e], vb[e])
+            elif k == 3:
+                on_v(ts[e], va[e])
+            else:
+                on_r(ts[e], va[e])
             e += 1
         out.append(estimates())
         flags.append(take())

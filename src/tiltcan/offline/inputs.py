@@ -16,7 +16,8 @@ import numpy as np
 from tiltcan.offline.frames import FrameArrays
 from tiltcan.offline.wirevec import MessageLayout, crc8, raw, scaled
 from tiltcan.offline.periods import span_periods
-from tiltcan.pipeline.inputs import INPUT_MESSAGE, InputState
+from tiltcan.pipeline.inputs import INPUT_MESSAGE, InputState, own_checks
+from tiltcan.offline.vehicle import vehicle_frames, vehicle_input
 from tiltcan.wire.counter import COUNTER_INVALID, COUNTER_MODULO, CounterVerdict
 
 if TYPE_CHECKING:
@@ -54,20 +55,29 @@ def run_inputs(fa: FrameArrays, plan: "BatchPlan") -> InputResult:
     """Every frame through the input stage, as ``Pipeline.feed`` would take them in order."""
     n = len(fa)
     ev = {k: np.zeros(n, dtype=np.int64) for k in ("e2e_errors", "frames_lost", "invalid_frames",
-                                                  "ignored_frames", "bus_errors", "inputs_used")}
+                                                  "ignored_frames", "bus_errors", "inputs_used",
+                                                  "input_checksum", "input_counter", "input_quality")}
     reasons: dict[str, int] = {}
     ev["bus_errors"][fa.err] = 1
     route = np.full(n, -1, dtype=np.int8)
     names = list(INPUT_MESSAGE)
     standard = ~(fa.ext | fa.err)  # an error frame routes nowhere
+    imap = plan.input_map
     for k, name in enumerate(names):
-        route[(fa.fid == plan.message(INPUT_MESSAGE[name]).frame_id) & standard] = k
+        if name in imap.own:
+            route[(fa.fid == imap.own[name]) & standard] = k
+    vehicle = vehicle_frames(fa, imap) if imap.vehicle else {}
     ignored = route < 0
+    for sel in vehicle.values():
+        ignored[sel] = False
     ignored &= ~fa.err
     ev["ignored_frames"][ignored] = 1
     finite = np.isfinite(fa.t)
     all_finite = bool(finite.all())
-    routed_ok = np.flatnonzero((route >= 0) & finite)
+    routed = route >= 0
+    for sel in vehicle.values():
+        routed[sel] = True
+    routed_ok = np.flatnonzero(routed & finite)
     start = int(routed_ok[0]) if routed_ok.size else None
     streams = {}
     for k, name in enumerate(names):
@@ -77,7 +87,10 @@ def run_inputs(fa: FrameArrays, plan: "BatchPlan") -> InputResult:
             ev["invalid_frames"][bad_t] = 1
             _count(reasons, f"{name}: timestamp not finite", bad_t.size)
             sel &= finite
-        streams[name] = _one_input(fa, np.flatnonzero(sel), name, plan, ev, reasons)
+        if name in imap.vehicle:
+            streams[name] = vehicle_input(fa, vehicle[name], imap.vehicle[name], plan.inputs[name], ev, reasons)
+        else:
+            streams[name] = _one_input(fa, np.flatnonzero(sel), name, plan, ev, reasons)
     return InputResult(streams, start, ev, reasons)
 
 
@@ -102,11 +115,12 @@ def _one_input(fa: FrameArrays, idx: np.ndarray, name: str, plan: "BatchPlan",
     data = fa.data[idx]
     crc_name, _counter_name = message.e2e_names()
     protected = crc_name is not None
-    e2e_on = state.settings.e2e
-    if protected and e2e_on:
+    crc_on, e2e_on = own_checks(state.settings)
+    if protected and crc_on:
         bad = crc8(message.frame_id, data) != data[:, 0]
         if bad.any():
             _reject(ev, reasons, "e2e_errors", idx[bad], f"{name}: bad CRC")
+            ev["input_checksum"][idx[bad]] += 1
             idx, data = idx[~bad], data[~bad]
     # values: SNA, then range, signal by signal (the first failure names the frame)
     words = MessageLayout.words(data)
@@ -162,6 +176,7 @@ def _sequential(t: np.ndarray, counters: np.ndarray | None, idx: np.ndarray, nam
             result = tracker.update(cs[j], elapsed)
             if result.verdict in _REJECTED:
                 _reject(ev, reasons, "e2e_errors", idx[j:j + 1], f"{name}: counter {result.verdict.value}")
+                ev["input_counter"][idx[j]] += 1
                 continue
             if result.lost:
                 lost[idx[j]] += result.lost

@@ -34,7 +34,11 @@ class BatchPlan:
     def __init__(self, settings: "Settings", table: WireTable | None = None) -> None:
         from tiltcan.estimation import requires
 
-        self.table = table if table is not None else load_table()
+        from tiltcan.vehicle.wiring import wiring
+
+        wired = wiring(settings)
+        self.table = (table if table is not None else load_table()).with_ids(wired.moved)
+        self.input_map = wired.input_map.fresh()
         self.settings = settings
         self.counters = Counters()
         self.inputs = InputStore(settings.inputs)

@@ -17,6 +17,9 @@ class Counters:
     tx_dropped: int = 0         # outputs dropped by a full transmit queue
     loop_overruns: int = 0      # late fixed-rate ticks
     frames_out: int = 0         # output frames produced
+    input_checksum: int = 0     # input frames with a bad checksum (tiltcan's E2E CRC or the vehicle's own)
+    input_counter: int = 0      # input frames with a frozen, jumping or invalid counter
+    input_quality: int = 0      # vehicle input frames whose quality bit said invalid
     frames_shed: int = 0        # input frames the live loop had no budget for (oldest first), or the kernel dropped
 
     def as_dict(self) -> dict[str, int]:

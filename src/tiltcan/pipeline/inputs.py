@@ -18,6 +18,16 @@ INPUT_MESSAGE = {
     "speed": "VehicleSpeed",  # optional: used only with estimation.turn.enabled
     "yaw": "YawRate",
 }
+
+
+def own_checks(settings: InputSettings) -> tuple[bool, bool]:
+    """(check the E2E CRC, check the alive counter) of a role read from tiltcan's own frame."""
+    check = settings.check
+    if check == "auto":
+        return settings.e2e, settings.e2e
+    return check == "e2e", check in ("e2e", "counter")
+
+
 DEADLINE_PERIODS = 3.0  # default deadline: 3 x the observed period
 # The period is measured over a span of frames, not smoothed interval by interval: a frame's
 # span is the time back to the frame SPAN_FRAMES before it (or to the first frame after the

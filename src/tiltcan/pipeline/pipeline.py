@@ -9,8 +9,11 @@ fixed-rate scheduler, ``tiltcan demo`` with a simulation; all three share this c
 
 from __future__ import annotations
 
+import dataclasses
+import logging
 import math
 import re
+from pathlib import Path
 from typing import Callable, Iterable, Iterator
 
 import can
@@ -29,6 +32,10 @@ from tiltcan.pipeline.tables import USED_INPUTS as _USED_INPUTS
 from tiltcan.pipeline.tables import output_periods
 from tiltcan.wire.contract import TILT_STATUS
 from tiltcan.wire.e2e import CounterVerdict
+from tiltcan.pipeline.inputs import own_checks
+from tiltcan.vehicle.decode import TOTAL as REJECTED_TOTAL, Rejected, VehicleRole
+from tiltcan.vehicle.wiring import wiring
+from tiltcan import profiles as _profiles
 
 if TYPE_CHECKING:
     from tiltcan.config import Settings
@@ -36,6 +43,7 @@ if TYPE_CHECKING:
 _BITS16 = 16
 _BITS8 = 8
 _isfinite = math.isfinite
+log = logging.getLogger(__name__)
 _VALUE = re.compile(r"=\S+ ")  # "PotAngle=-1493.72 outside [-180, 180]" -> "PotAngle outside [-180, 180]"
 
 
@@ -43,9 +51,11 @@ class Pipeline:
     """Timestamped frames in; timestamped, protected output frames out."""
 
     def __init__(
-        self, settings: Settings, codec: Codec | None = None, supervision: _supervision.SupervisionIO | None = None
+        self, settings: Settings, codec: Codec | None = None, supervision: _supervision.SupervisionIO | None = None,
+        profile_store: Path | None = None,
     ) -> None:
-        self.codec = codec if codec is not None else Codec()
+        self.wiring = wiring(settings)
+        self.codec = codec if codec is not None else Codec(ids=self.wiring.moved)
         self._decode = self.codec.decode
         self.settings = settings
         self.counters = Counters()
@@ -54,14 +64,20 @@ class Pipeline:
         self.bank = EstimatorBank(settings.estimation)
         self._supervision_io = supervision
         self.supervisor = _supervision.build(settings, self.bank, supervision)  # None unless enabled
+        imap = self.input_map = self.wiring.input_map.fresh()
         self._input_of_id = {
-            self.codec.message(msg).frame_id: name for name, msg in INPUT_MESSAGE.items()
+            self.codec.message(INPUT_MESSAGE[name]).frame_id: name for name in imap.own
         }
-        self.input_ids = frozenset(self._input_of_id)
-        sinks = {"pendulum": self._to_pendulum, "gyro": self._to_gyro, "accel": self._to_accel, "pot": self._to_pot,
-                 "speed": self._to_speed, "yaw": self._to_yaw}
+        # the kernel filters of ``run``: tiltcan's input frames and the vehicle messages mapped
+        self.kernel_filters = imap.kernel_filters()
+        self.input_ids = frozenset(self._input_of_id) | frozenset(
+            r.frame_id for r in imap.vehicle.values() if not r.extended)
+        self.extended_inputs = any(r.extended for r in imap.vehicle.values())
+        self._sinks = sinks = {"pendulum": self._to_pendulum, "gyro": self._to_gyro, "accel": self._to_accel,
+                               "pot": self._to_pot, "speed": self._to_speed, "yaw": self._to_yaw}
         # Per input ID: (input name, its state, where its values go), one lookup per frame.
         self._routes = {fid: (n, self.inputs[n], sinks[n]) for fid, n in self._input_of_id.items()}
+        self._vehicle = imap.vehicle_routes if imap.vehicle else None
         # Frames due together go out in CAN priority order (lowest ID first), as the bus
         # would arbitrate them: TiltEstimate first, never queued behind diagnostics.
         self.schedule = OutputSchedule(self._periods(settings), {m.name: m.frame_id for m in self.codec.db.messages})
@@ -80,6 +96,10 @@ class Pipeline:
         # load figures (frames/s, CPU %, p99 tick lateness ms) go out in TiltDiagC.
         self.shedding = False
         self.live_load: tuple[float, float, float] = (math.nan, math.nan, math.nan)
+        # Output profiles (tiltcan.profiles): None unless J1939 or CANopen is on, then fed each tick
+        self._mount_override: float | None = None  # a CANopen preset (set-zero) or its stored value
+        self._send_own = settings.profiles.tiltcan
+        self.profiles = _profiles.build(settings.profiles, self._mount_control(), profile_store)
 
     # -- configuration -----------------------------------------------------------
 
@@ -92,8 +112,24 @@ class Pipeline:
         needed = requires(settings.estimation.primary, settings.estimation)
         return needed, _USED_INPUTS - needed
 
+    def _mount_control(self) -> _profiles.MountControl:
+        return _profiles.MountControl(lambda: self.settings.estimation.mount_offset, self._set_mount)
+
+    def _set_mount(self, offset: float) -> None:
+        """The mounting offset from a profile (CANopen 0x6012): kept across reloads."""
+        self._mount_override = offset
+        self.settings = dataclasses.replace(
+            self.settings, estimation=dataclasses.replace(self.settings.estimation, mount_offset=offset))
+        self.bank.reload(self.settings.estimation)
+
     def reload(self, settings: Settings) -> None:
         """New settings without losing the schedule, the counters or filter state."""
+        if settings.profiles != self.settings.profiles:
+            log.warning("reload: [profiles] changes need a restart; keeping the running profiles")
+            settings = dataclasses.replace(settings, profiles=self.settings.profiles)
+        if self._mount_override is not None:
+            settings = dataclasses.replace(
+                settings, estimation=dataclasses.replace(settings.estimation, mount_offset=self._mount_override))
         old, self.settings = self.settings, settings
         self.inputs.reconfigure(settings.inputs)
         self.supervisor, estimation = _supervision.reconcile(
@@ -117,7 +153,14 @@ class Pipeline:
             return
         route = self._routes.get(msg.arbitration_id)
         if route is None or msg.is_extended_id:
-            counters.ignored_frames += 1
+            if self._vehicle is not None:
+                vehicle = self._vehicle(msg.arbitration_id, msg.is_extended_id)
+                if vehicle:
+                    for role in vehicle:
+                        self._feed_vehicle(msg, role)
+                    return
+            if self.profiles is None or not self.profiles.on_frame(msg):
+                counters.ignored_frames += 1
             return
         name, state, sink = route
         t = msg.timestamp
@@ -126,16 +169,17 @@ class Pipeline:
             return
         if self.schedule.started is None:
             self.schedule.start(t)
-        e2e_on = state.settings.e2e
+        crc_on, counter_on = own_checks(state.settings)
         try:
-            decoded = self._decode(msg, True, e2e_on)  # shape, then E2E, then values
+            decoded = self._decode(msg, True, crc_on)  # shape, then E2E, then values
         except FrameError as exc:
             # the kind of fault, not its value: a garbage flood must not grow ``reasons`` without bound
             self._reject("invalid_frames", f"{name}: {_VALUE.sub(' ', exc.reason.split(':')[0])}")
             return
-        if e2e_on:
+        if counter_on:
             if decoded.crc_ok is False:
                 self._reject("e2e_errors", f"{name}: bad CRC")
+                counters.input_checksum += 1
                 return
             if decoded.counter is not None:
                 period = state.period  # nan until known: then no elapsed-time estimate
@@ -143,6 +187,7 @@ class Pipeline:
                 result = state.counter.update(decoded.counter, elapsed)
                 if result.verdict is CounterVerdict.REPEATED or result.verdict is CounterVerdict.INVALID:
                     self._reject("e2e_errors", f"{name}: counter {result.verdict.value}")
+                    counters.input_counter += 1
                     return
                 counters.frames_lost += result.lost
         # after the counter: a frame received with a bad timestamp was not lost
@@ -152,6 +197,37 @@ class Pipeline:
         state.accept(t)
         counters.inputs_used += 1
         sink(t, decoded.values)
+
+    def _feed_vehicle(self, msg: can.Message, role: VehicleRole) -> None:
+        """A frame of a vehicle message the input map names: its checks, then the role's values."""
+        name = role.role
+        state = self.inputs[name]
+        t = msg.timestamp
+        if not _isfinite(t):
+            self._reject("invalid_frames", f"{name}: timestamp not finite")
+            return
+        if self.schedule.started is None:
+            self.schedule.start(t)
+        if msg.is_remote_frame:
+            self._reject("invalid_frames", f"{name}: remote frame")
+            return
+        try:
+            values, lost = role.decode(msg, state.period)
+        except Rejected as exc:
+            counters = self.counters
+            setattr(counters, exc.counter, getattr(counters, exc.counter) + 1)
+            total = REJECTED_TOTAL[exc.counter]
+            if total is not None:
+                setattr(counters, total, getattr(counters, total) + 1)
+            self.reasons[exc.reason] = self.reasons.get(exc.reason, 0) + 1
+            return
+        self.counters.frames_lost += lost
+        if state.frames and t < state.last_time:
+            self._reject("invalid_frames", f"{name}: timestamp went back")
+            return
+        state.accept(t)
+        self.counters.inputs_used += 1
+        self._sinks[name](t, values)
 
     def _to_pendulum(self, t: float, v: dict[str, float]) -> None:
         self.bank.on_pendulum(t, v["PendulumAngle"])
@@ -198,7 +274,13 @@ class Pipeline:
         self.schedule.start(t0)
 
     def next_due(self) -> float:
-        return self.schedule.next_due()
+        if self.profiles is None:
+            return self.schedule.next_due()
+        return min(self.schedule.next_due(), self.profiles.next_due())
+
+    def take_profile_frames(self) -> list[can.Message]:
+        """Answers to received frames (J1939 Requests, SDO...), to send at once (the live loop)."""
+        return self.profiles.take_pending() if self.profiles is not None else []
 
     def tick(self, now: float) -> list[can.Message]:
         """Every output frame due at or before ``now``, each stamped with its due time,
@@ -212,6 +294,8 @@ class Pipeline:
         slice runs once the caller has taken the last frame (after they are sent)."""
         self.schedule.start(now)
         due = self.schedule.take_due(now)
+        if self.profiles is not None:
+            return self._with_profiles(due, now)
         if not due:
             return iter(())
         est = self.bank.estimates()
@@ -219,6 +303,27 @@ class Pipeline:
         if self.bank.take_asin_saturated():
             self._asin_latched = True
         return self._encode_due(due, est, now)
+
+    def _with_profiles(self, due: list[tuple[float, str]], now: float) -> Iterator[can.Message]:
+        """tiltcan's frames (unless ``profiles.tiltcan`` is off), then the profiles' of this tick."""
+        est = self.bank.estimates()
+        t = max(t for t, _ in due) if due else now
+        self._update_status(t, est)
+        if due and self.bank.take_asin_saturated():
+            self._asin_latched = True
+        for msg in self._encode_due(due, est, now) if due else ():
+            if self._send_own:
+                yield msg
+        yield from self.profiles.poll(self._view(t, est))  # type: ignore[union-attr]
+
+    def _view(self, t: float, est: Estimates) -> _profiles.TiltView:
+        sig = self._estimate_signals(est)
+        latency = math.nan
+        states = [self.inputs[n] for n in self._needed]
+        if states and all(s.seen for s in states):
+            latency = max(0.0, t - min(s.last_time for s in states))
+        return _profiles.TiltView(t, float(sig["TiltAngle"]), float(sig["TiltRate"]), int(sig["TiltStatus"]),
+                                  self._missing_now & _USED_INPUTS, latency)
 
     def _encode_due(self, due: list[tuple[float, str]], est: Estimates, now: float) -> Iterator[can.Message]:
         encode, builders, counters = self.codec.encode, self._builders, self.counters
@@ -304,6 +409,11 @@ class Pipeline:
             "DiagFramesInRate": self.live_load[0],
             "DiagCpuLoad": self.live_load[1],
             "DiagTickLateP99": self.live_load[2],
+            "DiagSpeedTimeout": int(self.inputs["speed"].seen and "speed" in missing),
+            "DiagYawTimeout": int(self.inputs["yaw"].seen and "yaw" in missing),
+            "DiagInputChecksum": saturate(c.input_checksum, _BITS16),
+            "DiagInputCounter": saturate(c.input_counter, _BITS16),
+            "DiagInputQuality": saturate(c.input_quality, _BITS16),
         }
 
     @staticmethod

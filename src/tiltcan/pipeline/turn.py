@@ -2,6 +2,8 @@
 
 * ``estimation.turn.enabled`` false: OFF; VehicleSpeed and YawRate, if sent, are decoded
   and counted but used by nothing; the status is exactly the pendulum-only one.
+* ``auto`` (the default): OFF, exactly as false, while neither input has ever been received
+  (the bank makes its compensator at the first one); from then on as true.
 * enabled, both inputs within their deadlines and plausible: ACTIVE.
 * enabled, either missing, stale or implausible: NO_INPUTS; TiltAngle is then against the
   apparent vertical, so TiltStatus is DEGRADED while the vehicle may be moving (speed
@@ -21,7 +23,7 @@ INPUTS = frozenset({"speed", "yaw"})
 def turn_state(settings: TurnSettings, turn: TurnCompensation | None,
                missing: frozenset[str]) -> tuple[int, bool]:
     """(DiagTurnCompensation, whether TiltStatus must say DEGRADED)."""
-    if not settings.enabled or turn is None:
+    if not settings.on or turn is None:
         return OFF, False
     if turn.active and not (INPUTS & missing):
         return ACTIVE, False

@@ -33,6 +33,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from tiltcan.errors import SimulationError
 from tiltcan.sim.motions import Motion
+from tiltcan.sim.mounting import hinge_acceleration
 from tiltcan.sim.rig import Rig
 from tiltcan.sim.vehicle import turn_lateral, yaw_rate_squared
 from tiltcan.sim.vibration import BaseVibration
@@ -120,6 +121,8 @@ def integrate(
     moving = getattr(motion, "plane", None) is not None
     if moving:  # a vehicle on a path: centripetal acceleration of P2 (V1, V2)
         ax = ax + turn_lateral(motion, half, theta, 0.0, rig.l12)
+        hx, hy = hinge_acceleration(rig, motion, half, theta)  # a yawed hinge (M1-M2)
+        ax, ay = ax + hx, ay + hy
     k_grav = rig.mass * rig.cg_distance / rig.inertia  # 1/m
     gy_l = ((rig.gravity + ay) * k_grav).tolist()
     ax_l = (ax * k_grav).tolist()

@@ -10,20 +10,39 @@ random part (vibration, sensor noise, rider lean, step sizes) drawn from the see
     for case in cases(REPORT_SEEDS): result = case.simulate()
 
 Seeds 0-1 are for tuning (``TUNE_SEEDS``), seeds 2-3 for the report (``REPORT_SEEDS``).
+
+Issue 24 widened it with two classes whose habits differ from the rest (``WIDENED``), on five
+rigs (A-C plus D, a slow heavy pendulum with 4x A's friction deadband, and E, a stiff, lightly
+damped one):
+
+* ``hold``: still holds that start disturbed -- the pendulum released along the body
+  (phi = 0 at t = 0, plus a kick of up to +-30 deg/s: power-up after a bump), so it swings
+  for about a second; under no, idle, ride and ``harsh`` vibration (the accelerometer's tilt
+  reads ~30-45 deg RMS); scored from 1 s (``scored_from``).
+* ``aggressive``: 60 s rider rides of side-to-side flicks, leaning past -31..-36 and +20..+26
+  deg, peak rates 130-155 deg/s, riding vibration.
+
+In both, every case draws its own gyro (bias uniform in +-2 deg/s, a random walk of
+0.003-0.02 deg/s/sqrt(s), g-sensitivity 0-0.02 deg/s per m/s^2: ``Case.gyro``), none of it
+known to the estimators at start. The same cases from the command line::
+
+    tiltcan simulate --case hold/8s@7.5/harsh/D/s2 -o hold.log
 """
 
 from __future__ import annotations
 
 import math
+import zlib
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, replace
 
 import numpy as np
 
-from tiltcan.sim.motions import Chirp, Motion, Sigmoid, Static, Steps, SumOfMotions, rider_lean
+from tiltcan.errors import SimulationError
+from tiltcan.sim.motions import Chirp, Motion, Sigmoid, Static, Steps, aggressive_ride, rider_lean
 from tiltcan.sim.rig import Rig
-from tiltcan.sim.scenarios import Scenario
-from tiltcan.sim.sensors import EncoderSpec, SensorSuite
+from tiltcan.sim.scenarios import Release, Scenario
+from tiltcan.sim.sensors import GyroSpec, SensorSuite
 from tiltcan.sim.simulator import SimResult, simulate
 
 TUNE_SEEDS = (0, 1)
@@ -54,6 +73,23 @@ RIGS: tuple[LibraryRig, ...] = (
         "short, light pendulum (f_n 2.6 Hz, zeta 0.17), pivot above the IMU, 16-bit",
     ),
 )
+# rigs of the widened classes only (the classes of issue 10 keep A-C and their figures)
+WIDE_RIGS: tuple[LibraryRig, ...] = RIGS + (
+    LibraryRig(
+        "D",
+        Rig(mass=0.15, cg_distance=0.05, inertia=9.5e-4, damping=5.0e-3, coulomb=1.2e-4, l12=0.10,
+            accel_lever_x=-0.05, accel_lever_y=0.35),
+        16,
+        "slow heavy pendulum (f_n 1.4 Hz, zeta 0.30), friction deadband 0.09 deg (4x A), IMU off-centre, 16-bit",
+    ),
+    LibraryRig(
+        "E",
+        Rig(mass=0.03, cg_distance=0.02, inertia=1.456e-5, damping=4.7e-5, coulomb=2e-6, l12=0.05,
+            accel_lever_x=0.03, accel_lever_y=0.12),
+        12,
+        "stiff, lightly damped pendulum (f_n 3.2 Hz, zeta 0.08), pivot close to the IMU, 12-bit",
+    ),
+)
 
 
 @dataclass(frozen=True)
@@ -76,12 +112,43 @@ class Case:
     def motion(self) -> Motion:
         return _motion(self.cls, self.variant, self.seconds, self.seed, self.rig.rig)
 
-    def simulate(self) -> SimResult:
+    def _draws(self, what: str) -> np.random.Generator:
+        """A generator of this case's own (every field of the name), for one kind of draw."""
+        key = f"{self.cls}/{self.variant}/{self.vibration}/{self.rig.name}/{what}".encode()
+        return np.random.default_rng([self.seed, zlib.crc32(key)])
+
+    @property
+    def gyro(self) -> GyroSpec:
+        """The case's gyro: drawn per case in the widened classes, the default elsewhere."""
+        base = GyroSpec()
+        if self.cls not in WIDENED:
+            return base
+        rng = self._draws("gyro")
+        return replace(base, bias_dps=float(rng.uniform(-2.0, 2.0)),
+                       bias_walk_dps_per_sqrt_s=float(rng.uniform(0.003, 0.02)),
+                       g_sensitivity_dps_per_ms2=float(rng.uniform(0.0, 0.02)))
+
+    @property
+    def release(self) -> Release | None:
+        """A ``hold`` starts with the pendulum released along the body, kicked up to +-30 deg/s."""
+        if self.cls != "hold":
+            return None
+        rng = self._draws("release")
+        return Release(0.0, float(rng.uniform(-30.0, 30.0)))
+
+    def scenario(self) -> Scenario:
+        """The case as a :class:`Scenario` (what ``simulate()`` and ``tiltcan simulate --case`` run)."""
         base = SensorSuite()
-        sensors = replace(base, pendulum=replace(base.pendulum, bits=self.rig.encoder_bits), pot=None)
+        sensors = replace(base, pendulum=replace(base.pendulum, bits=self.rig.encoder_bits), pot=None,
+                          gyro=self.gyro)
         motion = self.motion()
-        scenario = Scenario(self.name, self.name, lambda sec, seed: motion, self.vibration, self.seconds, sensors)
-        return simulate(scenario, seed=self.seed, rig=self.rig.rig, lateral_ms2=self.lateral_ms2)
+        return Scenario(self.name, self.name, lambda sec, seed: motion, self.vibration, self.seconds, sensors,
+                        release=self.release)
+
+    def simulate(self, **options: object) -> SimResult:
+        """Simulate the case (``options``: more :func:`simulate` keywords, e.g. ``rig=``)."""
+        options.setdefault("rig", self.rig.rig)
+        return simulate(self.scenario(), seed=self.seed, lateral_ms2=self.lateral_ms2, **options)  # type: ignore[arg-type]
 
 
 def _rng(cls: str, variant: str, seed: int) -> np.random.Generator:
@@ -112,6 +179,11 @@ def _motion(cls: str, variant: str, seconds: float, seed: int, rig: Rig) -> Moti
         return Chirp(float(rng.uniform(2, 5)), 0.2, 2.5 * f_n, seconds)
     if cls == "rider":
         return rider_lean(seconds, seed * 7 + len(variant), peak_deg=float(rng.uniform(20, 40)))
+    if cls == "hold":
+        return Static(float(variant.split("@")[1]))
+    if cls == "aggressive":
+        return aggressive_ride(seconds, seed * 7 + sum(map(ord, variant)), low_deg=float(rng.uniform(-36, -31)),
+                               high_deg=float(rng.uniform(20, 26)), peak_rate_dps=float(rng.uniform(130, 155)))
     raise ValueError(f"unknown scenario class {cls!r}")
 
 
@@ -147,7 +219,12 @@ CLASSES: dict[str, tuple[tuple[str, ...], float]] = {
     "staircase": (("a",), 12.0),
     "chirp": (("sweep",), 24.0),
     "rider": (("lean",), 30.0),
+    # issue 24's widened classes (WIDENED): disturbed starts, drawn gyros, rigs A-E
+    "hold": (("8s@7.5", "8s@-18"), 8.0),
+    "aggressive": (("a", "b"), 60.0),
 }
+WIDENED = ("hold", "aggressive")
+CLASS_VIBRATIONS: dict[str, tuple[str, ...]] = {"hold": ("none", "idle", "ride", "harsh"), "aggressive": ("ride",)}
 SETTLE_S = 4.0  # a static hold starts after the pendulum has settled from world-down
 
 
@@ -155,21 +232,59 @@ def static_seconds(variant: str) -> float:
     return SETTLE_S + float(variant.split("s@")[0].removeprefix("hold"))
 
 
+def class_rigs(cls: str) -> tuple[LibraryRig, ...]:
+    """The rigs a class runs on: A-E for the widened classes, A-C for the others."""
+    return WIDE_RIGS if cls in WIDENED else RIGS
+
+
 def cases(seeds: Iterable[int] = REPORT_SEEDS, classes: Iterable[str] | None = None,
-          vibrations: Iterable[str] = VIBRATIONS, rigs: Iterable[LibraryRig] = RIGS,
+          vibrations: Iterable[str] | None = None, rigs: Iterable[LibraryRig] | None = None,
           lateral_ms2: float = 0.0) -> Iterator[Case]:
-    """Every case of the library for these seeds (class, variant, vibration, rig, seed)."""
-    seeds, vibrations, rigs = tuple(seeds), tuple(vibrations), tuple(rigs)
+    """Every case of the library for these seeds (class, variant, vibration, rig, seed).
+
+    ``vibrations`` / ``rigs`` filter each class's own (None: all of them; a class's vibrations
+    are ``CLASS_VIBRATIONS`` or ``VIBRATIONS``, its rigs :func:`class_rigs`)."""
+    seeds = tuple(seeds)
+    wanted_vib = None if vibrations is None else set(vibrations)
+    wanted_rig = None if rigs is None else {r.name for r in rigs}
     for cls in classes or CLASSES:
         variants, seconds = CLASSES[cls]
         for variant in variants:
             sec = static_seconds(variant) if cls == "static" else seconds
-            for vib in vibrations:
-                for rig in rigs:
+            for vib in CLASS_VIBRATIONS.get(cls, VIBRATIONS):
+                if wanted_vib is not None and vib not in wanted_vib:
+                    continue
+                for rig in class_rigs(cls):
+                    if wanted_rig is not None and rig.name not in wanted_rig:
+                        continue
                     for seed in seeds:
                         yield Case(cls, variant, vib, rig, seed, sec, lateral_ms2)
 
 
+def case_by_name(name: str) -> Case:
+    """The library case called ``name`` (``class/variant/vibration/rig/sSEED``, as ``Case.name``
+    and the comparison's tables print it), with any seed; SimulationError naming what is wrong."""
+    parts = name.strip().split("/")
+    if len(parts) != 5 or not parts[4].startswith("s") or not parts[4][1:].isdigit():
+        raise SimulationError(f"library case {name!r}: expected CLASS/VARIANT/VIBRATION/RIG/sSEED, "
+                              "e.g. hold/8s@7.5/harsh/D/s2")
+    cls, variant, vib, rig_name, seed = parts[0], parts[1], parts[2], parts[3], int(parts[4][1:])
+    if cls not in CLASSES:
+        raise SimulationError(f"library case {name!r}: unknown class {cls!r} (known: {', '.join(CLASSES)})")
+    if variant not in CLASSES[cls][0]:
+        raise SimulationError(f"library case {name!r}: unknown {cls} variant {variant!r} "
+                              f"(known: {', '.join(CLASSES[cls][0])})")
+    if vib not in CLASS_VIBRATIONS.get(cls, VIBRATIONS):
+        raise SimulationError(f"library case {name!r}: {cls} has no vibration {vib!r} "
+                              f"(known: {', '.join(CLASS_VIBRATIONS.get(cls, VIBRATIONS))})")
+    rigs = {r.name: r for r in class_rigs(cls)}
+    if rig_name not in rigs:
+        raise SimulationError(f"library case {name!r}: {cls} has no rig {rig_name!r} (known: {', '.join(rigs)})")
+    sec = static_seconds(variant) if cls == "static" else CLASSES[cls][1]
+    return Case(cls, variant, vib, rigs[rig_name], seed, sec)
+
+
 def scored_from(case: Case) -> float:
-    """Errors are scored after this time: 1 s of start-up, a static hold after it settled."""
+    """Errors are scored after this time: 1 s of start-up (a disturbed ``hold`` too, from its
+    release), a settled ``static`` hold after its 4 s of settling."""
     return SETTLE_S if case.cls == "static" else 1.0

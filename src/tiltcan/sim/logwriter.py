@@ -116,13 +116,18 @@ def iter_frames(
     dbc: str | Path | None = None,
     summary: LogSummary | None = None,
     progress: Callable[[float], None] | None = None,
+    ids: dict[str, int] | None = None,
+    skip: tuple[str, ...] = (),
 ) -> Iterator[can.Message]:
-    """Every input frame of ``result``, protected, faults applied, in timestamp order."""
+    """Every input frame of ``result``, protected, faults applied, in timestamp order.
+
+    ``ids``: tiltcan's IDs moved (``[ids]``); ``skip``: messages not written (e.g. the
+    vehicle's speed and yaw rate, sent in the vehicle's own messages instead)."""
     from tiltcan.wire import e2e
     from tiltcan.wire.codec import Codec
 
-    codec = Codec(dbc)
-    streams = _streams(result)
+    codec = Codec(dbc, ids=ids)
+    streams = [s for s in _streams(result) if s[0] not in skip]
     faults = result.faults
     rng = np.random.default_rng(np.random.SeedSequence([result.seed, 0xFA17]))
     # counters, with persistent skips where a counter-jump fault strikes

@@ -208,3 +208,67 @@ class SumOfMotions(Motion):
             rate += w
             accel += a
         return theta, rate, accel
+
+
+@dataclass(frozen=True)
+class Flicks(Motion):
+    """Lean changes of their own speed: ``levels_deg[0]``, then each later level reached around
+    ``times[i]`` by a logistic step of width ``widths[i]`` (peak rate = step / (4 width))."""
+
+    levels_deg: tuple[float, ...]
+    times: tuple[float, ...]
+    widths: tuple[float, ...]
+
+    def __post_init__(self) -> None:
+        if not (len(self.levels_deg) == len(self.times) == len(self.widths)) or not self.levels_deg:
+            raise SimulationError("flicks: levels_deg, times and widths must have the same, non-zero length")
+
+    def kinematics(self, t: Array) -> Kinematics:
+        theta = _zeros(t) + math.radians(self.levels_deg[0])
+        rate, accel = _zeros(t), _zeros(t)
+        for prev, level, t0, w in zip(self.levels_deg, self.levels_deg[1:], self.times[1:], self.widths[1:],
+                                      strict=False):
+            th, r, a = Sigmoid(0.0, level - prev, t0, w).kinematics(t)
+            theta += th
+            rate += r
+            accel += a
+        return theta, rate, accel
+
+
+def aggressive_ride(
+    seconds: float,
+    seed: int = 0,
+    low_deg: float = -34.0,
+    high_deg: float = 24.0,
+    peak_rate_dps: float = 150.0,
+    wobble_deg: float = 2.0,
+) -> Motion:
+    """An aggressive rider: side-to-side flicks between leans in [low_deg, high_deg], held 1.2-4 s.
+
+    Each flick's peak rate is drawn in [0.45, 1] ``peak_rate_dps``; the first flick to each side
+    goes to the extreme (so every ride leans past ``low_deg`` and ``high_deg``) and one flick
+    has exactly ``peak_rate_dps``. A seeded band-limited wobble (0.2-1.5 Hz, peak ``wobble_deg``)
+    rides on top, so holds are not perfectly still. Rates add: the wobble's few deg/s on top
+    of the flicks.
+    """
+    if not low_deg < 0.0 < high_deg:
+        raise SimulationError(f"aggressive ride: need low_deg < 0 < high_deg, got {low_deg!r}, {high_deg!r}")
+    rng = np.random.default_rng([seed, 0xA66])
+    levels, times, widths = [float(rng.uniform(-5.0, 5.0))], [0.0], [1.0]
+    t, side, first = 1.0 + float(rng.uniform(0.0, 1.0)), 1 if rng.random() < 0.5 else -1, {1: True, -1: True}
+    fast = int(rng.integers(1, 6))  # the flick with the full peak rate
+    while t < seconds - 1.0:
+        extreme = high_deg if side > 0 else low_deg
+        level = extreme if first[side] else extreme * float(rng.uniform(0.35, 1.0))
+        first[side] = False
+        step = abs(level - levels[-1])
+        rate = peak_rate_dps if len(levels) == fast else peak_rate_dps * float(rng.uniform(0.45, 1.0))
+        levels.append(level)
+        times.append(t)
+        widths.append(max(step / (4.0 * rate), 0.02))
+        t += float(rng.uniform(1.2, 4.0))
+        side = -side
+    flicks = Flicks(tuple(levels), tuple(times), tuple(widths))
+    if not wobble_deg:
+        return flicks
+    return SumOfMotions((flicks, rider_lean(seconds, seed * 31 + 5, wobble_deg, (0.2, 1.5), 8)))

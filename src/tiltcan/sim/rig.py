@@ -36,6 +36,10 @@ class Rig:
     accel_lever_x: float = 0.0  # m, accelerometer position, body x (lateral) from P1
     accel_lever_y: float = 0.20  # m, accelerometer position, body y (up) from P1
     gravity: float = STANDARD_GRAVITY  # m/s^2
+    # 3-D mounting errors of a vehicle installation (docs/physics.md, "3-D mounting errors", M1-M4)
+    hinge_yaw_deg: float = 0.0  # deg, the pendulum hinge yawed off the vehicle's roll axis
+    gyro_tilt_deg: float = 0.0  # deg, the roll gyro's axis tilted toward the yaw gyro's axis
+    pitch_deg_per_ms2: float = 0.0  # deg nose-down per m/s^2 of deceleration (the suspension's dive)
 
     def __post_init__(self) -> None:
         positive = ("mass", "cg_distance", "inertia", "gravity")
@@ -52,6 +56,10 @@ class Rig:
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value)):
                 raise SimulationError(f"rig: {name} must be a finite number, got {value!r}")
+        for name, limit in (("hinge_yaw_deg", 15.0), ("gyro_tilt_deg", 15.0), ("pitch_deg_per_ms2", 5.0)):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and abs(value) <= limit):
+                raise SimulationError(f"rig: {name} must be a number within +-{limit:g}, got {value!r}")
         if self.inertia < self.mass * self.cg_distance**2:
             raise SimulationError(
                 f"rig: inertia {self.inertia!r} kg m^2 is below m*l_p^2 = "
@@ -154,6 +162,9 @@ RIG_KEYS: dict[str, str] = {
     "accel_lever_x": "m",
     "accel_lever_y": "m",
     "gravity": "m/s^2",
+    "hinge_yaw_deg": "deg",
+    "gyro_tilt_deg": "deg",
+    "pitch_deg_per_ms2": "deg per m/s^2 of deceleration",
 }
 
 

@@ -2,15 +2,39 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 
 from tiltcan.errors import SimulationError
-from tiltcan.sim.motions import Chirp, Motion, Sigmoid, Sine, Static, Steps, rider_lean
+from tiltcan.sim.motions import Chirp, Motion, Sigmoid, Sine, Static, Steps, aggressive_ride, rider_lean
 from tiltcan.sim.sensors import EncoderSpec, FrameFaults, GyroSpec, SensorSuite, SpeedSpec, Timing, YawSpec
 from tiltcan.sim.vehicle import VehicleMotion, levels
 
 MotionFactory = Callable[[float, int], Motion]  # (seconds, seed) -> motion
+
+
+@dataclass(frozen=True)
+class Release:
+    """How the pendulum starts: at ``phi_deg`` to the body (0 = along the body's down axis, as
+    a pendulum held against its end stop by a bump lets go at power-up) turning at ``rate_dps``
+    (absolute, deg/s). The default start (no Release) is hanging still, world-down."""
+
+    phi_deg: float = 0.0
+    rate_dps: float = 0.0
+
+    @classmethod
+    def parse(cls, text: str) -> Release:
+        """``PHI[,RATE]`` (deg, deg/s), or ``body`` for 0,0; SimulationError naming the text."""
+        if text.strip() == "body":
+            return cls()
+        try:
+            values = [float(v) for v in text.split(",")]
+        except ValueError:
+            values = []
+        if not 1 <= len(values) <= 2 or not all(map(math.isfinite, values)):
+            raise SimulationError(f"release: expected 'body' or PHI_DEG[,RATE_DPS], got {text!r}")
+        return cls(*values)
 
 
 @dataclass(frozen=True)
@@ -22,6 +46,7 @@ class Scenario:
     seconds: float = 10.0
     sensors: SensorSuite = field(default_factory=SensorSuite)
     faults: FrameFaults = field(default_factory=FrameFaults)
+    release: Release | None = None  # None: the pendulum starts hanging still, world-down
 
 
 def _faulty_sensors() -> SensorSuite:
@@ -87,6 +112,25 @@ def _braking_turn() -> VehicleMotion:
     return VehicleMotion(_pull_away(14.0, ((11.0, 7.0),)), levels(0.0, ((6.0, 1 / 40), (16.0, 0.0)), _EDGE))
 
 
+def _stops() -> VehicleMotion:
+    """Straight: pull away to 10 m/s and stop, three times (edges peak at 3.0 m/s^2: 10 / (4 x 0.83 s))."""
+    speed = levels(0.0, ((3.0, 10.0), (10.0, 0.0), (16.0, 10.0), (23.0, 0.0), (29.0, 10.0), (36.0, 0.0)), 10.0 / 12.0)
+    return VehicleMotion(speed, levels(0.0, (), _EDGE))
+
+
+def _turns() -> VehicleMotion:
+    """10 m/s; 30 m radius turns (18.8 deg) left, right, left, right, 10 s each with 6 s straights."""
+    curve = levels(0.0, tuple((6.0 + 16.0 * i + dt, k) for i, sign in enumerate((1, -1, 1, -1))
+                              for dt, k in ((0.0, sign / 30.0), (10.0, 0.0))), _EDGE)
+    return VehicleMotion(_pull_away(10.0), curve)
+
+
+def _biased_gyro(bias_dps: float = 0.8, walk: float = 0.01) -> SensorSuite:
+    """The rig's sensors with a gyro bias of ``bias_dps`` and a ``walk`` deg/s/sqrt(s) random walk; no pot."""
+    base = SensorSuite()
+    return replace(base, pot=None, gyro=replace(base.gyro, bias_dps=bias_dps, bias_walk_dps_per_sqrt_s=walk))
+
+
 _SIGMOID = Sigmoid(start_deg=0.0, end_deg=20.0, t0=2.0, width=0.15)
 
 SCENARIOS: dict[str, Scenario] = {
@@ -133,6 +177,19 @@ SCENARIOS: dict[str, Scenario] = {
                  "speed up; riding vibration", lambda sec, seed: _roundabout(), "ride", 25.0, _vehicle_sensors()),
         Scenario("turn-braking", "vehicle: 14 m/s into a 40 m radius (26.5 deg), braking to 7 m/s mid-turn; "
                  "riding vibration", lambda sec, seed: _braking_turn(), "ride", 19.0, _vehicle_sensors()),
+        Scenario("hold-disturbed", "power-up after a bump: still at 7.5 deg, the pendulum released along the "
+                 "body (swings ~1 s), gyro bias 0.8 deg/s + 0.01 deg/s/sqrt(s) walk, harsh vibration "
+                 "(accelerometer tilt ~40 deg RMS); no potentiometer (issue 24's hidden hold)",
+                 lambda sec, seed: Static(7.5), "harsh", 8.0, _biased_gyro(), release=Release()),
+        Scenario("rider-aggressive", "aggressive rider: flicks between -34 and +24 deg, rates up to 150 deg/s, "
+                 "riding vibration, gyro bias 0.8 deg/s + walk; no potentiometer",
+                 lambda sec, seed: aggressive_ride(sec, seed), "ride", 60.0, _biased_gyro()),
+        Scenario("stops", "vehicle, straight: pull away to 10 m/s and stop, three times (peak 3 m/s^2; the "
+                 "hinge calibration's log, `tiltcan calibrate --hinge LOG`); riding vibration",
+                 lambda sec, seed: _stops(), "ride", 42.0, _vehicle_sensors()),
+        Scenario("turns", "vehicle: 10 m/s, four 30 m radius turns (18.8 deg, yaw 19 deg/s) left/right, 10 s "
+                 "each; riding vibration (identifies a tilted gyro's yaw cross-talk)",
+                 lambda sec, seed: _turns(), "ride", 70.0, _vehicle_sensors()),
         Scenario("bench", "rider lean with every sensor at 1 kHz (the speed benchmark)",
                  lambda sec, seed: rider_lean(sec, seed), "ride", 60.0, _benchmark_sensors()),
     )

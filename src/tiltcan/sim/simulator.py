@@ -12,6 +12,7 @@ from numpy.typing import NDArray
 from tiltcan.errors import SimulationError
 from tiltcan.sim import sensors as S
 from tiltcan.sim.dynamics import DEFAULT_STEP, Trajectory, integrate, pivot_acceleration
+from tiltcan.sim.mounting import roll_gyro_rate
 from tiltcan.sim.rig import Rig
 from tiltcan.sim.scenarios import Scenario, get_scenario
 from tiltcan.sim.vehicle import apparent_vertical, turn_lateral
@@ -132,7 +133,11 @@ def simulate(
         ax = base.ax if base.ax.size else np.zeros(n)
         ay = base.ay if base.ay.size else np.zeros(n)
         base = BaseVibration(base.dt, ax + float(lateral_ms2), ay)
-    traj = integrate(rig, motion, base, seconds, step=step, progress=progress)
+    psi0 = psi_dot0 = 0.0
+    if spec.release is not None:  # phi = theta - psi: released at phi_deg to the body
+        psi0 = float(motion(np.zeros(1))[0][0]) - math.radians(spec.release.phi_deg)
+        psi_dot0 = math.radians(spec.release.rate_dps)
+    traj = integrate(rig, motion, base, seconds, step=step, psi0=psi0, psi_dot0=psi_dot0, progress=progress)
 
     def physics(t: Array) -> tuple[Array, Array, Array, Array, Array, Array]:
         th, thd, thdd = motion(t)
@@ -152,7 +157,8 @@ def simulate(
     gyr = S.schedule(suite.gyro.timing, seconds, streams[3])
     th, thd, thdd, bax, bay, _ = physics(gyr.sample_t)
     fx, _ = S.specific_force_body(th, thd, thdd, bax, bay, rig.accel_lever_x, rig.accel_lever_y, rig.gravity)
-    gyro_dps = S.gyro_reading(suite.gyro, gyr.sample_t, thd, fx, streams[4])
+    rate = roll_gyro_rate(rig, motion, gyr.sample_t, th, thd)  # a tilted gyro, pitching (M3-M4)
+    gyro_dps = S.gyro_reading(suite.gyro, gyr.sample_t, rate, fx, streams[4])
 
     # accelerometer
     acc = S.schedule(suite.accel.timing, seconds, streams[5])

@@ -71,6 +71,9 @@ VIBRATION_LEVELS: dict[str, VibrationProfile] = {
     "idle": VibrationProfile(fire_hz=12.5, harmonics=(1.5, 0.8, 0.4), broadband_rms=0.4),
     # Riding at ~5400 rpm: firing at 45 Hz, floorboard near 1 g peak.
     "ride": VibrationProfile(fire_hz=45.0, harmonics=(5.0, 2.5, 1.2, 0.6), broadband_rms=2.0),
+    # The ride 1.4x harder (a stiffer mount, a rough road): the accelerometer's tilt atan2(ax, ay)
+    # reads ~30-45 deg RMS at a 15 deg hold (ride: ~20), the issue-24 hidden holds' 40 deg.
+    "harsh": VibrationProfile(fire_hz=45.0, harmonics=(7.0, 3.5, 1.7, 0.85), broadband_rms=2.8),
 }
 
 _FLOAT_KEYS = {f.name for f in fields(VibrationProfile)} - {"harmonics"}

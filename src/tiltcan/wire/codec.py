@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 import re
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import Mapping, NamedTuple
 from pathlib import Path
 
 import can
@@ -127,8 +127,15 @@ def load_database(path: Path | str | None = None) -> cantools.database.Database:
 class Codec:
     """The DBC, with messages cached by ID and by name, and a counter per output."""
 
-    def __init__(self, dbc: Path | str | None = None) -> None:
+    def __init__(self, dbc: Path | str | None = None, ids: Mapping[str, int] | None = None) -> None:
         self.db = load_database(dbc)
+        if ids:  # tiltcan's own IDs moved by the settings ([ids]): the E2E data ID follows the ID
+            by_name = {m.name: m for m in self.db.messages}
+            for name, fid in ids.items():
+                if name not in by_name:
+                    raise DatabaseError(f"DBC has no message {name} (ids.{name})")
+                by_name[name].frame_id = fid
+            self.db.refresh()
         self._by_id: dict[int, Message] = {m.frame_id: m for m in self.db.messages}
         self._by_name: dict[str, Message] = {m.name: m for m in self.db.messages}
         self._e2e = {m.name: _e2e_names(m) for m in self.db.messages}

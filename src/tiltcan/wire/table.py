@@ -19,7 +19,7 @@ import json
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Mapping
 
 if TYPE_CHECKING:
     import cantools.database
@@ -88,6 +88,15 @@ class WireTable:
             from tiltcan.errors import DatabaseError
 
             raise DatabaseError(f"DBC has no message {name}") from exc
+
+    def with_ids(self, ids: "Mapping[str, int]") -> "WireTable":
+        """The same table with tiltcan's IDs moved (``[ids]``: message name -> ID)."""
+        if not ids:
+            return self
+        from dataclasses import replace
+
+        return WireTable(self.dbc_sha256, tuple(replace(m, frame_id=ids[m.name]) if m.name in ids else m
+                                                for m in self.messages), self.source)
 
     def as_json(self) -> dict[str, Any]:
         return {"format": FORMAT, "dbc_sha256": self.dbc_sha256,

@@ -39,6 +39,7 @@ cdef struct State:
     bint started
     bint trig_ok  # cphi, sphi belong to phi
     double cphi, sphi
+    double beta, fs  # the apparent vertical (turn compensation; 0 and 1 without)
     # StillFusion
     double st, bg, bdt, bk, bkk, turn, bias, blk_begin, still_angle
     long bn, ban, pn
@@ -58,6 +59,7 @@ cdef void _load(object est, State* s, double l) except *:
     s.psi, s.p, s.u, s.nt, s.started = nm.psi, nm._p, nm._u, nm._t, nm.started
     seen, s.cphi, s.sphi = nm._trig
     s.trig_ok = seen is phi  # NonlinearPendulum.step's test
+    s.beta, s.fs = nm.beta, nm.fs
     s.st, s.bg, s.bdt, s.bk, s.bkk, s.bn = sf._t, sf._bg, sf._bdt, sf._bk, sf._bkk, sf._bn
     s.still, s.turn, s.bias, s.blk_begin, s.still_angle = sf.still, sf._turn, sf.bias, sf._blk_begin, sf.angle
     bp, ba = sf._bp, sf._ba
@@ -77,6 +79,8 @@ cdef void _store(object est, State* s) except *:
     est._gt, est._gv, est._acc, est._acc_dt, est._phi = s.gt, s.gv, s.acc, s.acc_dt, phi
     nm.psi, nm._p, nm._u, nm._t = s.psi, s.p, s.u, s.nt
     nm._trig = (phi if s.trig_ok else None, s.cphi, s.sphi)
+    nm.beta, nm.fs = s.beta, s.fs
+    sf.beta = s.beta
     sf._t, sf._bg, sf._bdt, sf._bk, sf._bkk, sf._bn, sf._turn = s.st, s.bg, s.bdt, s.bk, s.bkk, s.bn, s.turn
     bp, ba = sf._bp, sf._ba
     bp[0], bp[1], bp[2] = s.p0, s.p1, s.pn
@@ -85,8 +89,11 @@ cdef void _store(object est, State* s) except *:
 
 
 def run_kernel(object est, const int8_t[::1] ks, const double[::1] ts, const double[::1] xs,
-               const double[::1] ys, const int64_t[::1] stops, double gap_s, double[::1] out):
-    """Feed samples ``[0, stops[-1])`` (kind, t, value, AccelY) and set ``out[i]`` to
+               const double[::1] ys, const double[::1] zs, const double[::1] ws,
+               const int64_t[::1] stops, double gap_s, double[::1] out):
+    """Feed samples ``[0, stops[-1])`` (kind, t, value, AccelY or, for a pendulum sample, the
+    apparent vertical's beta in rad; zs, ws: a pendulum sample's stiffness and LP(beta) in deg,
+    AdaptiveTilt.on_pendulum's turn arguments) and set ``out[i]`` to
     ``est.angle`` after ``stops[i]`` samples; a gyro sample's gap flag by GyroChannel's rule
     (more than ``gap_s`` after the previous gyro sample, or the first). Needs
     ``batch.adaptive.applies(est)``."""
@@ -95,7 +102,7 @@ def run_kernel(object est, const int8_t[::1] ks, const double[::1] ts, const dou
     sf = est.still
     tol, block, ox, oy = sf._angle_tol, sf._block, sf._ox, sf._oy
     cdef bint use_accel = sf._use_accel
-    on_g, on_p = est.on_gyro, est.on_pendulum
+    on_g, on_p, on_a = est.on_gyro, est.on_pendulum, est.on_accel
     cdef State s
     _load(est, &s, l)
     cdef Py_ssize_t i = 0, n, stop
@@ -123,10 +130,10 @@ def run_kernel(object est, const int8_t[::1] ks, const double[::1] ts, const dou
                     h = t - s.nt
                     ju0, ju = j * s.u, j * u
                     d1 = (s.p + ju0 * s.cphi) / l
-                    e1 = -sin(s.psi) - k * (d1 - s.u) - ju0 * d1 * s.sphi
+                    e1 = -s.fs * sin(s.psi - s.beta) - k * (d1 - s.u) - ju0 * d1 * s.sphi
                     p1 = s.psi + h * d1
                     d2 = (s.p + h * e1 + ju * s.cphi) / l
-                    e2 = -sin(p1) - k * (d2 - u) - ju * d2 * s.sphi
+                    e2 = -s.fs * sin(p1 - s.beta) - k * (d2 - u) - ju * d2 * s.sphi
                     psi1 = s.psi + 0.5 * h * (d1 + d2)
                     if -3.0 < psi1 < 3.0:
                         if s.init:  # StillFusion.on_gyro within a block
@@ -156,15 +163,21 @@ def run_kernel(object est, const int8_t[::1] ks, const double[::1] ts, const dou
                 # AdaptiveTilt.on_pendulum between filter updates: the still fusion's encoder sums
                 if not s.started or (s.init and t < s.nxt):
                     s.phi, s.trig_ok = x, False
+                    s.beta, s.fs = ys[i - 1], zs[i - 1]
                     s.p0 += x
                     s.p1 += x * x
                     s.pn += 1
                     continue
                 _store(est, &s)  # a filter update (or its start)
-                on_p(t, x)
+                on_p(t, x, ys[i - 1], zs[i - 1], ws[i - 1])
                 _load(est, &s, l)
             elif use_accel:  # StillFusion.on_accel
                 y = ys[i - 1]
+                if s.beta != 0.0:  # in a turn: the streaming method rotates it
+                    _store(est, &s)
+                    on_a(x, y)
+                    _load(est, &s, l)
+                    continue
                 ax = x - ox
                 ay = y - oy
                 s.a0 += ax

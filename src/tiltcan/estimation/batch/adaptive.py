@@ -34,13 +34,16 @@ Array = NDArray[np.float64]
 
 
 def adaptive_angles(settings: EstimationSettings, kind: NDArray[np.int8], t: Array, a: Array, b: Array,
-                    reads: NDArray[np.int64] | None = None, fast: bool = True) -> Array:
+                    reads: NDArray[np.int64] | None = None, fast: bool = True,
+                    turn: tuple[Array, Array] | None = None) -> Array:
     """``AdaptiveTilt.angle`` (deg, before any mounting offset) after used samples ``reads``
     (sorted positions into ``kind``/``t``/``a``/``b``; all of them if None).
 
     ``kind[i]``: PENDULUM, GYRO or ACCEL of used sample ``i`` in feed order; ``a[i]`` its phi
-    (deg), rate (deg/s) or AccelX, ``b[i]`` AccelY (m/s^2). ``fast``: the compiled hot path
-    where it is built and applies; False: the streaming methods per sample."""
+    (deg), rate (deg/s) or AccelX, ``b[i]`` AccelY (m/s^2) or, for a pendulum sample, the
+    apparent vertical's tilt beta (rad, 0 without turn compensation). ``turn``: (stiffness,
+    LP(beta) in deg) per sample, read at pendulum samples (None: 1 and 0). ``fast``: the
+    compiled hot path where it is built and applies; False: the streaming methods per sample."""
     est = AdaptiveTilt(settings.adaptive, settings.pendulum, settings.still, settings.accel)
     at = np.arange(kind.size, dtype=np.int64) if reads is None else np.asarray(reads, dtype=np.int64)
     before = est.angle  # what a read before any sample gives
@@ -48,13 +51,20 @@ def adaptive_angles(settings: EstimationSettings, kind: NDArray[np.int8], t: Arr
     pos = np.cumsum(keep) - 1  # per sample: the last kept one at or before it (-1: none)
     stops = sorted_unique(pos[at][pos[at] >= 0])
     k, t, a, b = kind[keep], t[keep], a[keep], b[keep]
+    b = np.where(k == PENDULUM, np.nan_to_num(b, nan=0.0), b)  # a pendulum sample's beta: 0 if none
+    if turn is None:
+        fs, lp = np.ones(k.size), np.zeros(k.size)
+    else:
+        fs, lp = turn[0][keep], turn[1][keep]
     if fast and run_kernel is not None and applies(est):
         values = np.empty(stops.size)
         run_kernel(est, np.ascontiguousarray(k, dtype=np.int8), np.ascontiguousarray(t, dtype=np.float64),
                    np.ascontiguousarray(a, dtype=np.float64), np.ascontiguousarray(b, dtype=np.float64),
+                   np.ascontiguousarray(fs, dtype=np.float64), np.ascontiguousarray(lp, dtype=np.float64),
                    (stops + 1).astype(np.int64), settings.gap_s, values)
     else:
-        got = _run(est, k.tolist(), t.tolist(), a.tolist(), b.tolist(), (stops + 1).tolist(), settings.gap_s)
+        got = _run(est, k.tolist(), t.tolist(), a.tolist(), b.tolist(), fs.tolist(), lp.tolist(),
+                   (stops + 1).tolist(), settings.gap_s)
         values = np.asarray(got, dtype=np.float64)
     out = np.full(at.size, before)
     if at.size:
@@ -76,7 +86,7 @@ def sorted_unique(x: NDArray[np.int64]) -> NDArray[np.int64]:
 
 
 def _run(est: AdaptiveTilt, ks: list[int], ts: list[float], xs: list[float], ys: list[float],
-         stops: list[int], gap_s: float) -> list[float]:
+         zs: list[float], ws: list[float], stops: list[int], gap_s: float) -> list[float]:
     """The streaming methods sample by sample; ``est.angle`` after each ``stops[i]`` samples."""
     on_p, on_g, on_a = est.on_pendulum, est.on_gyro, est.on_accel
     angle = type(est).angle.fget
@@ -84,12 +94,13 @@ def _run(est: AdaptiveTilt, ks: list[int], ts: list[float], xs: list[float], ys:
     start = 0
     last_g = -math.inf
     for stop in stops:
-        for kk, tt, x, y in zip(ks[start:stop], ts[start:stop], xs[start:stop], ys[start:stop]):
+        for kk, tt, x, y, z, w in zip(ks[start:stop], ts[start:stop], xs[start:stop], ys[start:stop],
+                                      zs[start:stop], ws[start:stop]):
             if kk == GYRO:
                 on_g(tt, x, tt - last_g > gap_s)  # GyroChannel.push's gap rule
                 last_g = tt
             elif kk == PENDULUM:
-                on_p(tt, x)
+                on_p(tt, x, y, z, w)
             else:
                 on_a(x, y)
         start = stop

@@ -114,6 +114,9 @@ class BatchBank:
         self._serial = 0
         self._cores: dict[tuple[object, ...], CoreTrace] = {}
         self._parts: dict[tuple[object, ...], Any] = {}
+        # turn compensation (tiltcan.offline.turn.TurnTrace: beta, beta_lp, beta_rad, stiffness per
+        # used pendulum sample, a_beta per used accel sample), added where EstimatorBank adds it
+        self.turn: Any = None
 
     # -- what the parameters under fit do not touch ----------------------------------
 
@@ -253,7 +256,7 @@ class BatchBank:
         measurement's own parameters when it is one of Algorithms 1-3."""
         m = s.kalman.measurement
         return (plan.serial, s.pendulum, s.kalman, f.key if m in ("alg1", "alg2", "alg3") else None,
-                s.alg3 if m == "alg3" else None)
+                s.alg3 if m == "alg3" else None, id(self.turn))
 
     def _traces(self, prepared: list, groups: dict[tuple[object, ...], list[int]]) -> dict[int, CoreTrace]:
         out: dict[int, CoreTrace] = {}
@@ -272,12 +275,17 @@ class BatchBank:
             m = s0.kalman.measurement
             mode = {"model": Z_MODEL, "alg3": Z_ALG3}.get(m, Z_FIXED)
             core_sets = []
+            tt = self.turn
             for i in todo:
                 s, _, closed, _ = prepared[i]
                 src = {"accel": self.a_theta, "pendulum": self.p_phi, "model": self.p_phi,
                        "alg1": closed["alg1"], "alg2": closed["alg2"], "alg3": closed["alg3_pre"]}[m]
+                if tt is not None:  # the bank's measurement in a turn: + beta, + LP(beta) for the pendulum
+                    src = src + (tt.a_beta if m == "accel" else tt.beta_lp if m == "pendulum" else tt.beta)
                 core_sets.append(CoreSet(s.pendulum, s.kalman, s.alg3.n, src[plan.meas].tolist()))
-            for i, tr in zip(todo, run_core(plan.blocks, self.g_t, self.g_r, plan.meas_t, plan.meas_phi, mode,
+            meas_phi = plan.meas_phi if tt is None or m != "model" else (
+                (self.p_phi + tt.beta_lp)[plan.meas].tolist())  # the model's z: phi + psi + LP(beta)
+            for i, tr in zip(todo, run_core(plan.blocks, self.g_t, self.g_r, plan.meas_t, meas_phi, mode,
                                             plan.role, core_sets)):
                 out[i] = tr
                 s, f, _, plan_i = prepared[i]
@@ -291,13 +299,14 @@ class BatchBank:
         a3 = s.alg3
         src: dict[str, tuple[Array, Index]] = {}
         pa = self.p_at
+        tt = self.turn
         if "accel" in want:
-            src["accel"] = (self.a_theta, self.a_at)
+            src["accel"] = (self.a_theta + tt.a_beta if tt is not None else self.a_theta, self.a_at)
         if "pendulum" in want:
             src["pendulum"] = (self.p_phi, pa)
         for name in ("alg1", "alg2"):
             if name in want:
-                src[name] = (closed[name], pa)
+                src[name] = (closed[name] + tt.beta if tt is not None else closed[name], pa)
         alg3 = closed["alg3_pre"]
         if trace is not None and plan is not None:
             st = plan.step_at
@@ -312,14 +321,15 @@ class BatchBank:
             if "model" in want:
                 psi = (s.pendulum.damping * take(trace.x1, self.p_gyro) + s.pendulum.lever
                        * take(trace.x2, self.p_gyro)) * RAD
-                src["model"] = (np.where(f.alive, self.p_phi + psi, np.nan), pa)
+                model = self.p_phi + psi if tt is None else self.p_phi + psi + tt.beta_lp
+                src["model"] = (np.where(f.alive, model, np.nan), pa)
             if "rate" in want:  # per loop step: every used gyro sample is one, so between an event
                 # and its last step the gyro row and the bias stay those of the step (nan before any)
                 src["rate"] = (self.g_r[plan.step_gyro] - bias0, st)
             if "gyro_bias" in want:
                 src["gyro_bias"] = (bias, st)
         if "alg3" in want:
-            src["alg3"] = (alg3, pa)
+            src["alg3"] = (alg3 + tt.beta if tt is not None else alg3, pa)
         if "adaptive" in want:  # nan unless it is the primary, as the bank runs it
             src["adaptive"] = self._adaptive(s) if s.primary == "adaptive" else (
                 np.zeros(0), np.full(self.t.size, -1, dtype=np.int64))
@@ -335,8 +345,9 @@ class BatchBank:
 
     def _adaptive(self, s: EstimationSettings) -> tuple[Array, Index]:
         """``adaptive`` after every used sample (its streaming object over them, exact; cached)."""
-        key = ("adaptive", s.adaptive, s.pendulum, s.still, s.accel, s.gap_s)
-        return self._cached(key, lambda: (adaptive_angles(s, *self._used_samples()), np.cumsum(self.used) - 1))
+        key = ("adaptive", s.adaptive, s.pendulum, s.still, s.accel, s.gap_s, id(self.turn))
+        return self._cached(key, lambda: (adaptive_angles(s, *self._used_samples(), turn=self._turn_columns()),
+                                          np.cumsum(self.used) - 1))
 
     def adaptive_at(self, s: EstimationSettings, events: Index) -> Array:
         """``adaptive`` as the bank reports it right after each event of ``events`` (feed order;
@@ -349,7 +360,7 @@ class BatchBank:
             return self.run(s, ("adaptive",))["adaptive"][events] if events.size else np.zeros(0)
         used_at = np.concatenate(([-1], np.cumsum(self.used) - 1))[events + 1]  # last used sample
         reads = sorted_unique(used_at[used_at >= 0])
-        values = adaptive_angles(s, *self._used_samples(), reads=reads)
+        values = adaptive_angles(s, *self._used_samples(), reads=reads, turn=self._turn_columns())
         out = take(values, np.where(used_at >= 0, np.searchsorted(reads, used_at), -1))
         off = float(s.mount_offset)
         return out - off if off else out
@@ -361,8 +372,26 @@ class BatchBank:
         rows = i.flat_rows()[ue]
         other = np.zeros(i.other_t.size)
         a = np.concatenate([i.pendulum_deg, i.gyro_dps, i.accel_x, other])[rows]
-        b = np.concatenate([np.full(i.pendulum_t.size + i.gyro_t.size, np.nan), i.accel_y, other])[rows]
+        b = np.concatenate([self._per_pendulum("beta_rad", np.nan), np.full(i.gyro_t.size, np.nan), i.accel_y,
+                            other])[rows]  # a pendulum sample's b: beta (rad, AdaptiveTilt.on_pendulum)
         return i.kind[ue], self.t[ue], a, b
+
+    def _per_pendulum(self, name: str, fill: float) -> Array:
+        """The turn trace's ``name`` per pendulum row (used or not; ``fill`` where none)."""
+        out = np.full(self.inputs.pendulum_t.size, fill)
+        if self.turn is not None:
+            out[self.inputs.masks()[0]] = getattr(self.turn, name)
+        return out
+
+    def _turn_columns(self) -> tuple[Array, Array] | None:
+        """(stiffness, LP(beta)) per used sample in feed order (read at pendulum samples), or None."""
+        if self.turn is None:
+            return None
+        i = self.inputs
+        rows = i.flat_rows()[np.flatnonzero(self.used)]
+        rest = np.zeros(i.gyro_t.size + i.accel_t.size + i.other_t.size)
+        return (np.concatenate([self._per_pendulum("stiffness", 1.0), rest + 1.0])[rows],
+                np.concatenate([self._per_pendulum("beta_lp", 0.0), rest])[rows])
 
     def _filtered(self, s: EstimationSettings, src: dict[str, tuple[Array, Index]]) -> dict[str, tuple[Array, Index]]:
         """The output FIR on each angle (channels are independent), per event."""
