@@ -163,6 +163,7 @@ class BusManager:
         self.last_fault: str = ""
         # SocketCAN: python-can's CAN_RAW socket, read in batches (rawcan), else None
         self.raw: rawcan.BatchReceiver | None = None
+        self._sender: rawcan.BatchSender | None = None
         self._sock: socket.socket | None = None
         self._drops0 = 0
         self.kernel_drops = 0
@@ -189,7 +190,7 @@ class BusManager:
 
     def _attach(self, bus: can.BusABC) -> None:
         """Batch receive and plain sends on a SocketCAN bus's own socket (see rawcan)."""
-        self.raw, self._sock = None, None
+        self.raw, self._sender, self._sock = None, None, None
         sock = getattr(bus, "socket", None)
         if self.settings.interface != "socketcan" or not isinstance(sock, socket.socket) or not rawcan.available():
             return
@@ -198,6 +199,7 @@ class BusManager:
             sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, want)
         self.rcvbuf = sock.getsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF)
         self.raw, self._sock = rawcan.BatchReceiver(sock, rawcan.BATCH), sock
+        self._sender = rawcan.BatchSender(sock, rawcan.SEND_BATCH)
         self._drops0 = 0
 
     def drain(self, budget: int, per_id: int, max_read: int) -> Drained:
@@ -327,6 +329,33 @@ class BusManager:
             self._mark_healthy()
         return SendResult.SENT
 
+    def send_all(self, msgs: list[can.Message]) -> list[SendResult]:
+        """:meth:`send` of each frame, in order: on SocketCAN one ``sendmmsg`` for up to
+        ``rawcan.SEND_BATCH`` frames. A frame the kernel refuses is the first of the rest
+        (sendmmsg stops there): it is DROPPED (queue full) and the rest go on, or the bus
+        goes DOWN with it and the rest are DOWN too, frame by frame as with :meth:`send`."""
+        if self._sender is None or len(msgs) < 2:
+            return [self.send(m) for m in msgs]
+        frames = [(m.arbitration_id, bytes(m.data), m.is_extended_id) for m in msgs]
+        results: list[SendResult] = []
+        i = 0
+        while i < len(frames):
+            sender = self._sender
+            if sender is None:  # went down on an earlier frame of this batch
+                results.extend([SendResult.DOWN] * (len(frames) - i))
+                break
+            try:
+                sent = sender.send(frames[i:i + sender.batch])
+            except OSError as exc:
+                results.append(self._fault(exc, sending=True))
+                i += 1
+                continue
+            results.extend([SendResult.SENT] * sent)
+            i += sent
+            if not self.healthy:
+                self._mark_healthy()
+        return results
+
     def _mark_healthy(self) -> None:
         self.healthy = True
         self.backoff = self.min_s
@@ -383,7 +412,7 @@ class BusManager:
         log.debug("CAN bus %s reopened", self.name)
 
     def _shutdown(self) -> None:
-        self.raw, self._sock = None, None
+        self.raw, self._sender, self._sock = None, None, None
         bus, self.bus = self.bus, None
         if bus is not None:
             try:

@@ -9,9 +9,11 @@ operator steps the wall clock.
 
 from __future__ import annotations
 
+import ctypes
+import ctypes.util
 import math
 import time
-from typing import Protocol
+from typing import Callable, Protocol
 
 
 class Clock(Protocol):
@@ -30,13 +32,24 @@ class Clock(Protocol):
 class SystemClock:
     """The real clocks: ``time.monotonic`` and ``time.time``.
 
-    ``sleep_until`` is ``time.sleep``: a ``clock_gettime`` for the delay, one inside
-    ``time.sleep`` and its ``clock_nanosleep``. An absolute ``clock_nanosleep`` through
-    ctypes saves the two reads, but in-process (the virtual-bus tests, where a player
-    thread shares the GIL) the daemon then woke ahead of the frames due at its
-    deadline: 351-410 valid outputs instead of 434-447 in
-    tests/live/test_live_replay.py, three runs each; so not yet.
+    ``sleep_until`` is ``time.sleep`` by default: a ``clock_gettime`` for the delay, one
+    inside ``time.sleep`` and its ``clock_nanosleep``. With ``absolute`` it is one
+    absolute ``clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME)`` through ctypes and no
+    clock read (each is a system call in the UML guest). The daemon sleeps that way on
+    SocketCAN only: in-process, where a player thread shares the GIL (the virtual-bus
+    tests), a wake-up exactly at the deadline came ahead of the frames due then (351-410
+    valid outputs instead of 434-447 in tests/live/test_live_replay.py, three runs each).
     """
+
+    def __init__(self, absolute: bool = False) -> None:
+        self.absolute = False
+        if absolute:
+            self.use_absolute_sleep()
+
+    def use_absolute_sleep(self) -> bool:
+        """Sleep with an absolute clock_nanosleep from now on; False where glibc lacks it."""
+        self.absolute = _NANOSLEEP is not None
+        return self.absolute
 
     def monotonic(self) -> float:
         return time.monotonic()
@@ -45,9 +58,36 @@ class SystemClock:
         return time.time()
 
     def sleep_until(self, deadline: float) -> None:
+        if self.absolute:
+            if deadline > 0:  # -inf, nan: no sleep; an EINTR returns early (the loop re-checks)
+                sec = math.floor(deadline)
+                _NANOSLEEP(_CLOCK_MONOTONIC, _TIMER_ABSTIME, ctypes.byref(_Timespec(sec, int((deadline - sec) * 1e9))), None)
+            return
         delay = deadline - time.monotonic()
         if delay > 0:
             time.sleep(delay)
+
+
+class _Timespec(ctypes.Structure):
+    _fields_ = [("tv_sec", ctypes.c_long), ("tv_nsec", ctypes.c_long)]
+
+
+_CLOCK_MONOTONIC = 1  # linux/time.h; time.monotonic() reads this clock on Linux
+_TIMER_ABSTIME = 1
+
+
+def _nanosleep() -> Callable[..., int] | None:
+    if time.get_clock_info("monotonic").implementation != "clock_gettime(CLOCK_MONOTONIC)":
+        return None
+    try:
+        fn = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6").clock_nanosleep
+    except (OSError, AttributeError):
+        return None
+    fn.restype = ctypes.c_int
+    return fn
+
+
+_NANOSLEEP = _nanosleep()
 
 
 OFFSET_NOISE_S = 0.0005  # read jitter tolerated before the wall - monotonic offset moves

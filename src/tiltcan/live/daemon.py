@@ -128,6 +128,8 @@ class Daemon:
         Returns 0 after SIGTERM/SIGINT or :meth:`request_stop`, 1 after a persistent failure.
         """
         self.bus.open()
+        if self.bus.raw is not None and isinstance(self.clock, SystemClock):
+            self.clock.use_absolute_sleep()  # no clock reads around each sleep (see SystemClock)
         # Everything built so far (modules, the DBC, settings) lives as long as the process:
         # freezing it keeps the collector's full passes off it, so none of them pauses a
         # tick for as long as a full pass over everything takes (17 ms for the ~50,000
@@ -181,7 +183,7 @@ class Daemon:
         return code
 
     def _turn(self) -> None:
-        self._send(self.scheduler.step(self._drain))  # each frame sent as soon as it is encoded
+        self._send(self.scheduler.step(self._drain))  # the tick's frames in one sendmmsg (SocketCAN)
 
     def _drain(self) -> None:
         """Handle the frames received since the last wake-up, at most
@@ -239,8 +241,7 @@ class Daemon:
 
     def _send(self, frames: Iterable[can.Message]) -> None:
         c = self.counters
-        for msg in frames:
-            result = self.bus.send(msg)
+        for result in self.bus.send_all(list(frames)):
             if result is SendResult.SENT:
                 c.tx += 1
             elif result is SendResult.DROPPED:

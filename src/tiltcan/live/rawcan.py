@@ -1,4 +1,4 @@
-"""SocketCAN without a system call per frame: batch receive, plain send, absolute sleep.
+"""SocketCAN without a system call per frame: batch receive, batch send.
 
 python-can's ``SocketcanBus.recv`` costs five system calls per frame in the UML
 guest (``pselect6``, ``recvmsg`` and the ``clock_gettime`` reads of its timeout
@@ -12,7 +12,8 @@ python-can opened (``bus.socket``), so opening, filters and the rest stay python
   kernel's receive timestamp (``SO_TIMESTAMPNS`` ancillary data, which python-can
   turns on) and the socket's drop counter (``SO_RXQ_OVFL``: frames the kernel threw
   away because the receive buffer was full).
-* :func:`send_frame` is one ``send(MSG_DONTWAIT)``.
+* :class:`BatchSender` sends a tick's frames with one ``sendmmsg(2)``
+  (``MSG_DONTWAIT``); :func:`send_frame` is one ``send(MSG_DONTWAIT)``.
 glibc is reached through :mod:`ctypes`; where it is missing :func:`available` says so
 and the caller keeps python-can's own calls.
 """
@@ -71,7 +72,8 @@ class _MMsgHdr(ctypes.Structure):
 def _libc() -> ctypes.CDLL | None:
     try:
         lib = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
-        lib.recvmmsg  # noqa: B018 - probe the symbol once
+        lib.recvmmsg  # noqa: B018 - probe the symbols once
+        lib.sendmmsg  # noqa: B018
     except (OSError, AttributeError):
         return None
     return lib
@@ -83,6 +85,19 @@ _LIBC = _libc()
 def available() -> bool:
     """True where glibc's recvmmsg can be called."""
     return _LIBC is not None
+
+
+def _mmsg_array(frames: ctypes.Array, iov: ctypes.Array, batch: int, stride: int) -> ctypes.Array:
+    """``batch`` mmsghdr slots, slot i pointing at ``frames[i * stride : (i + 1) * stride]``."""
+    msgs = (_MMsgHdr * batch)()
+    base = ctypes.addressof(frames)
+    for i in range(batch):
+        iov[i].iov_base = base + i * stride
+        iov[i].iov_len = stride
+        hdr = msgs[i].msg_hdr
+        hdr.msg_iov = ctypes.pointer(iov[i])
+        hdr.msg_iovlen = 1
+    return msgs
 
 
 # A received frame: (kernel timestamp in the wall-clock base, can_id with flags, data).
@@ -111,16 +126,10 @@ class BatchReceiver:
         self._frames = ctypes.create_string_buffer(CANFD_MTU * batch)
         self._control = ctypes.create_string_buffer(CONTROL_BYTES * batch)
         self._iov = (_IoVec * batch)()
-        self._msgs = (_MMsgHdr * batch)()
-        base_f = ctypes.addressof(self._frames)
+        self._msgs = _mmsg_array(self._frames, self._iov, batch, CANFD_MTU)
         base_c = ctypes.addressof(self._control)
         for i in range(batch):
-            self._iov[i].iov_base = base_f + i * CANFD_MTU
-            self._iov[i].iov_len = CANFD_MTU
-            hdr = self._msgs[i].msg_hdr
-            hdr.msg_iov = ctypes.pointer(self._iov[i])
-            hdr.msg_iovlen = 1
-            hdr.msg_control = base_c + i * CONTROL_BYTES
+            self._msgs[i].msg_hdr.msg_control = base_c + i * CONTROL_BYTES
         self._fview = memoryview(self._frames).cast("B")
         self._ids = self._fview.cast("I")
         self._cview = memoryview(self._control).cast("B")
@@ -186,6 +195,42 @@ class BatchReceiver:
         return stamp
 
 
+class BatchSender:
+    """``sendmmsg`` of classic CAN frames on one CAN_RAW socket, buffers allocated once.
+
+    :meth:`send` returns how many of the frames the kernel took, from the first on; it
+    raises :class:`OSError` only when it took none (then the error is the first
+    frame's: ENOBUFS for a full transmit queue, ENETDOWN for a link that went down).
+    """
+
+    def __init__(self, sock: socket.socket, batch: int = 16) -> None:
+        if _LIBC is None:
+            raise OSError(errno.ENOSYS, "sendmmsg not available through ctypes")
+        self.fd = sock.fileno()
+        self.batch = batch
+        self._frames = ctypes.create_string_buffer(CAN_MTU * batch)
+        self._iov = (_IoVec * batch)()
+        self._msgs = _mmsg_array(self._frames, self._iov, batch, CAN_MTU)
+        self._view = memoryview(self._frames).cast("B")
+        self._sendmmsg: Callable[..., int] = _LIBC.sendmmsg
+        self._sendmmsg.restype = ctypes.c_int
+
+    def send(self, frames: list[tuple[int, bytes, bool]]) -> int:
+        """Send ``(can_id, data, extended)`` frames (at most ``batch`` of them), never blocking."""
+        n = min(len(frames), self.batch)
+        view, pack = self._view, _CAN_FRAME.pack_into
+        for i in range(n):
+            can_id, data, extended = frames[i]
+            if extended:
+                can_id = (can_id & CAN_EFF_MASK) | CAN_EFF_FLAG
+            pack(view, i * CAN_MTU, can_id, len(data), data)
+        sent = self._sendmmsg(self.fd, self._msgs, n, MSG_DONTWAIT)
+        if sent < 0:
+            code = ctypes.get_errno()
+            raise OSError(code, os.strerror(code))
+        return sent
+
+
 def send_frame(sock: socket.socket, can_id: int, data: bytes, extended: bool = False) -> None:
     """One classic CAN frame, never blocking (OSError ENOBUFS/EAGAIN when the queue is full)."""
     if extended:
@@ -194,6 +239,7 @@ def send_frame(sock: socket.socket, can_id: int, data: bytes, extended: bool = F
 
 
 BATCH = 64  # frames per recvmmsg call
+SEND_BATCH = 16  # frames per sendmmsg call (a tick sends 1-6)
 
 
 def message(stamp: float, can_id: int, data: bytes) -> can.Message:
