@@ -36,6 +36,10 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--engine", choices=("batch", "stream"), default="batch",
                         help="batch: whole logs as arrays (default); stream: frame by frame, as 'run' does. "
                              "Same output bytes")
+    parser.add_argument("--chunk-frames", type=int, metavar="N",
+                        help="batch engine: read, run and write the log N frames at a time (memory bounded "
+                             "whatever its length; same output bytes). Default: logs over ~1,000,000 frames "
+                             "run in chunks of 65536")
     parser.add_argument("-j", "--jobs", type=int, metavar="N", help="logs processed in parallel (default: cores)")
     parser.add_argument("--dask", metavar="ADDRESS", help="run the logs on a Dask cluster (scheduler address, "
                         "or 'local' for a LocalCluster of --jobs workers); needs the fleet extra")
@@ -96,6 +100,8 @@ def _do_process(args: argparse.Namespace) -> int:
     inputs = [str(p) for p in args.input]
     if args.jobs is not None and args.jobs < 1:
         raise ConfigError(f"--jobs {args.jobs}: must be at least 1")
+    if args.chunk_frames is not None and args.chunk_frames < 1:
+        raise ConfigError(f"--chunk-frames {args.chunk_frames}: must be at least 1")
     from tiltcan.fleet.remote import is_url
 
     many = len(inputs) > 1 or (not is_url(args.output) and Path(args.output).is_dir())
@@ -112,6 +118,9 @@ def _do_process(args: argparse.Namespace) -> int:
                               "resume or update the state file; --set supervision.enabled=true or drop --state")
     if not many and args.dask is None and not args.json:
         return _single(inputs[0], args, settings)
+    if args.chunk_frames is not None:
+        raise ConfigError("--chunk-frames: one input log only (with several, each log over ~1,000,000 frames "
+                          "runs in chunks of 65536 by itself)")
     from tiltcan.fleet.jobs import output_paths
 
     if many and not is_url(args.output):
@@ -163,7 +172,7 @@ def _single(source: str, args: argparse.Namespace, settings) -> int:  # type: ig
         end_startup()  # the engine's modules are imported: frozen out of the collector's way
         with local_copy(source) as src, published(args.output) as dst, \
                 bar(f"processing {Path(source).name} (stages)", total=STAGES, quiet=args.quiet) as advance:
-            report = process_log_batch(src, dst, settings, progress=advance)
+            report = process_log_batch(src, dst, settings, progress=advance, chunk_frames=args.chunk_frames)
     if not args.quiet:
         from rich.console import Console
 

@@ -16,6 +16,7 @@ from __future__ import annotations
 import struct
 import zlib
 from pathlib import Path
+from typing import Iterator
 
 import numpy as np
 
@@ -87,7 +88,11 @@ def read_blf(path: Path) -> FrameArrays | None:
     blob = b"".join(chunks)
     if len(blob) % _OBJ_SIZE:
         return None
-    objs = np.frombuffer(blob, dtype=np.uint8).reshape(-1, _OBJ_SIZE)
+    return _decode(np.frombuffer(blob, dtype=np.uint8).reshape(-1, _OBJ_SIZE), start)
+
+
+def _decode(objs: np.ndarray, start: float) -> FrameArrays | None:
+    """Rows of 48-byte CAN_MESSAGE(2) objects as frames; None if any is of another shape."""
     n = objs.shape[0]
     if n == 0:
         return None
@@ -112,6 +117,70 @@ def read_blf(path: Path) -> FrameArrays | None:
     data[np.arange(8) >= nbytes[:, None]] = 0
     return FrameArrays(t, can_id & 0x1FFFFFFF, (can_id & 0x80000000) != 0, np.zeros(n, dtype=bool),
                        (mflags & 0x80) != 0, nbytes, data, int(channel[0]))
+
+
+def iter_blf(path: Path, batch_bytes: int = 4 << 20) -> Iterator[FrameArrays | None]:
+    """A canonical BLF file's frames, a few containers at a time (about ``batch_bytes`` of
+    objects each), never the whole file in memory. Yields None, and stops, where the file
+    stops being canonical: the frames yielded so far are python-can's first ones, and
+    python-can's reader takes it from there (the caller skips those)."""
+    with path.open("rb") as f:
+        raw = f.read(_FILE_HEADER.size)
+        if len(raw) < _FILE_HEADER.size:
+            yield None
+            return
+        header = _FILE_HEADER.unpack_from(raw)
+        if header[0] != b"LOGG" or header[1] < _FILE_HEADER.size:
+            yield None
+            return
+        start = _systemtime_to_timestamp(header[14:22])
+        f.seek(header[1])
+        pending = bytearray()
+        while True:
+            base = f.read(16)
+            if not base:
+                break
+            if len(base) < 16:
+                yield None
+                return
+            sig, _hs, _hv, size, kind = _OBJ_BASE.unpack(base)
+            if sig != b"LOBJ" or size < 32:
+                yield None
+                return
+            body = f.read(size - 16)
+            if len(body) < size - 16:
+                yield None
+                return
+            f.read(size % 4)
+            if kind == _LOG_CONTAINER:
+                method = struct.unpack_from("<H", body, 0)[0]
+                if method == 0:
+                    pending += body[16:]
+                elif method == 2:
+                    try:
+                        pending += zlib.decompressobj().decompress(body[16:])
+                    except zlib.error:
+                        yield None
+                        return
+                else:
+                    yield None
+                    return
+            if len(pending) >= batch_bytes:
+                whole = len(pending) - len(pending) % _OBJ_SIZE
+                fa = _decode(np.frombuffer(bytes(pending[:whole]), dtype=np.uint8).reshape(-1, _OBJ_SIZE), start)
+                if fa is None:
+                    yield None
+                    return
+                del pending[:whole]
+                yield fa
+        if len(pending) % _OBJ_SIZE:
+            yield None
+            return
+        if pending:
+            fa = _decode(np.frombuffer(bytes(pending), dtype=np.uint8).reshape(-1, _OBJ_SIZE), start)
+            yield fa
+            if fa is None:
+                return
 
 
 def _channel_number(channel: object) -> int:

@@ -154,15 +154,15 @@ def _turn_state(moving_speed: float, turn: TurnTrace | None, fed: np.ndarray,
 
 
 def _status(pipe: BatchPlan, primary: np.ndarray, missing: dict, seen: dict, n: int,
-            turn_degraded: np.ndarray) -> np.ndarray:
+            turn_degraded: np.ndarray, initialised_before: bool = False) -> np.ndarray:
     """Pipeline._update_status per tick: INIT until the needed inputs came and the primary is
-    finite, then INVALID / DEGRADED / OK."""
+    finite (``initialised_before``: at an earlier tick), then INVALID / DEGRADED / OK."""
     needed, optional = pipe.needed, pipe.optional
     finite = np.isfinite(primary)
     ready = finite.copy()
     for name in needed:
         ready &= seen[name]
-    initialised = np.cumsum(ready) > 0
+    initialised = (np.cumsum(ready) > 0) | initialised_before
     lacks_needed = np.zeros(n, dtype=bool)
     for name in needed:
         lacks_needed |= missing[name]
@@ -257,12 +257,16 @@ def _diag_latch(rows: np.ndarray, names: list[str], asin: np.ndarray) -> np.ndar
     return latch
 
 
-def _encode(pipe: BatchPlan, tick_t: np.ndarray, rows: np.ndarray, ctx: _Context) -> Outputs:
+def _encode(pipe: BatchPlan, tick_t: np.ndarray, rows: np.ndarray, ctx: _Context,
+            counters: dict[str, int] | None = None, latch: np.ndarray | None = None) -> Outputs:
+    """The rows' frames. ``counters``: each message's alive counter so far (a chunked run's,
+    advanced here); ``latch``: DiagAsinSaturated per row when the caller latched it."""
     names = [s.name for s in pipe.schedule.slots]
     n = rows.shape[0]
     data = np.zeros((n, 8), dtype=np.uint8)
     fid = np.zeros(n, dtype=np.int64)
-    latch = _diag_latch(rows, names, ctx.asin) if n else np.zeros(0, dtype=bool)
+    if latch is None:
+        latch = _diag_latch(rows, names, ctx.asin) if n else np.zeros(0, dtype=bool)
     for s, name in enumerate(names):
         sel = np.flatnonzero(rows[:, 1] == s)
         if not sel.size:
@@ -278,8 +282,11 @@ def _encode(pipe: BatchPlan, tick_t: np.ndarray, rows: np.ndarray, ctx: _Context
                 values[sig], mask = clamp(signals[sig], lo, hi, has_sna)
                 if mask is not None:
                     sna[sig] = mask
+        sent = counters.get(name, 0) if counters is not None else 0
+        if counters is not None:
+            counters[name] = sent + sel.size
         if counter_name is not None:
-            values[counter_name] = (np.arange(sel.size) % _COUNTER_MODULO).astype(np.float64)
+            values[counter_name] = ((sent + np.arange(sel.size)) % _COUNTER_MODULO).astype(np.float64)
         if crc_name is not None:
             values[crc_name] = np.zeros(sel.size)
         payload = MessageLayout(message).encode(values, sna)
@@ -312,18 +319,46 @@ def batch_models(settings: "Settings") -> bool:
     return not settings.supervision.enabled and e.primary in ANGLES
 
 
+# Bytes per frame of each format, at least (candump -L text of 8-byte frames: ~40; BLF
+# deflated: ~12): a log estimated above WHOLE_LOG_FRAMES runs in chunks.
+_MIN_BYTES_PER_FRAME = {".log": 36, ".blf": 8, ".asc": 40, ".csv": 36, ".trc": 40}
+WHOLE_LOG_FRAMES = 1_000_000  # ~6.4 min at 2,600 frames/s; the whole-log run's peak RSS ~0.5 GB there
+
+
+def runs_in_chunks(source: Path | str, chunk_frames: int | None = None) -> bool:
+    """True when ``source`` goes through the chunked engine: asked for (``chunk_frames``), or
+    a file that may hold more than :data:`WHOLE_LOG_FRAMES` frames (judged by its size)."""
+    if chunk_frames is not None:
+        return True
+    path = Path(source)
+    try:
+        size = path.stat().st_size
+    except OSError:
+        return False  # the reader reports it
+    return size > WHOLE_LOG_FRAMES * _MIN_BYTES_PER_FRAME.get(path.suffix.lower(), 36)
+
+
 def process_log_batch(source: Path | str, target: Path | str, settings: "Settings",
-                      progress: Callable[[int], None] | None = None) -> ProcessReport:
+                      progress: Callable[[int], None] | None = None,
+                      chunk_frames: int | None = None) -> ProcessReport:
     """:func:`tiltcan.logs.process_log`, as arrays; the same output bytes and report.
     ``progress(1)`` is called after each of the :data:`STAGES` stages. Where the batch
-    path does not model the settings (:func:`batch_models`), the streaming pipeline runs."""
+    path does not model the settings (:func:`batch_models`), the streaming pipeline runs.
+    Long logs (:func:`runs_in_chunks`) go through :mod:`tiltcan.offline.chunked` in chunks
+    of ``chunk_frames`` (default ``CHUNK_FRAMES``): memory bounded, the same bytes."""
     if not batch_models(settings):
         from tiltcan.logs import process_log
 
         return process_log(source, target, settings)
+    step = progress if progress is not None else (lambda n: None)
+    if runs_in_chunks(source, chunk_frames):
+        from tiltcan.offline.chunked import CHUNK_FRAMES, process_log_chunked
+
+        report = process_log_chunked(source, target, settings, chunk_frames or CHUNK_FRAMES)
+        step(STAGES)
+        return report
     from tiltcan.offline.writers import OutputWriter
 
-    step = progress if progress is not None else (lambda n: None)
     writer = OutputWriter(target)  # checks the output folder before reading, as the stream does
     fa = read_arrays(source)
     step(1)

@@ -1,0 +1,292 @@
+"""The batch engine over a log in chunks: memory bounded whatever the log's length.
+
+:func:`process_log_chunked` reads the log a chunk of frames at a time
+(:mod:`tiltcan.offline.chunk_io`), runs each chunk through the same stages as
+:func:`tiltcan.offline.engine.run_arrays` and appends its output frames. The output bytes
+are those of the whole-log run and of ``--engine stream``; what crosses a chunk boundary:
+
+* the input store and E2E checks: the plan's :class:`InputState` and counter trackers
+  (the same objects carry on), and per input the last accepted frame's time and period
+  (the deadlines of the next chunk's first ticks);
+* the output schedule: its anchor (the first input frame's time) and the running maximum
+  of the timestamps (a tick is due at the frame that first reaches its time);
+* the estimators: one streaming :class:`EstimatorBank` fed every accepted sample in file
+  order (exact by construction: the whole-log run's twins agree with it only to 1e-9 and
+  fall back to it near rounding boundaries); turn compensation is the bank's own;
+* the status (initialised yet), the counters' running sums, the asin flag latched since
+  the last diagnostic frame, and each output message's alive counter.
+
+Chunks cost what the streaming bank costs per sample (~5 us); the whole-log run stays the
+engine for logs that fit in memory (:func:`tiltcan.offline.engine.process_log_batch`).
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import TYPE_CHECKING, Iterable, Iterator
+
+import numpy as np
+
+from tiltcan.errors import LogFormatError
+from tiltcan.estimation import EstimatorBank
+from tiltcan.logs.report import ProcessReport
+from tiltcan.offline.chunk_io import OutputAppender, iter_chunks
+from tiltcan.offline.engine import (
+    _F, MAX_OUTPUT_FRAMES, Outputs, _Context, _encode, _status, _sum_before,
+)
+from tiltcan.offline.estimates import FIELDS, _Events
+from tiltcan.offline.frames import FrameArrays
+from tiltcan.offline.inputs import run_inputs
+from tiltcan.offline.plan import BatchPlan
+from tiltcan.pipeline.inputs import DEADLINE_PERIODS, INPUT_MESSAGE
+from tiltcan.pipeline.turn import ACTIVE, NO_INPUTS, OFF
+from tiltcan.wire.contract import TILT_STATUS
+
+if TYPE_CHECKING:
+    from tiltcan.config import Settings
+
+CHUNK_FRAMES = 65_536  # frames per chunk: ~25 s of a 2,600 frames/s log, ~20 MB of arrays
+
+
+class _Ticks:
+    """The output schedule across chunks (engine.ticks, one chunk at a time)."""
+
+    def __init__(self, plan: BatchPlan) -> None:
+        slots = plan.schedule.slots
+        self.periods = [s.period for s in slots]
+        prio = plan.schedule.priority
+        rank = {name: r for r, name in enumerate(sorted(s.name for s in slots))}
+        self.keys_p = np.array([prio.get(s.name, 0) for s in slots])
+        self.keys_n = np.array([rank[s.name] for s in slots])
+        self.t0: float | None = None
+        self.running = -math.inf  # max timestamp of the frames after the first input frame, so far
+        self.n_ticks = 0
+        self.offset = 0  # file position of the chunk's first frame
+
+    def chunk(self, t: np.ndarray, begin: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(tick times, chunk position each is taken before, rows (global tick, slot)) of the
+        ticks due within this chunk's frames from position ``begin`` on (after the anchor)."""
+        empty = np.zeros(0, dtype=np.int64)
+        after = t[begin:]
+        if self.t0 is None or not after.size:
+            return np.zeros(0), empty, np.zeros((0, 2), dtype=np.int64)
+        t0 = self.t0
+        running = np.maximum.accumulate(np.concatenate(([self.running], np.where(np.isnan(after), -np.inf, after))))
+        lo, hi = running[0], running[-1]
+        self.running = float(hi)
+        rows = sum((hi - t0) / p for p in self.periods)
+        if rows > MAX_OUTPUT_FRAMES:
+            late = self.offset + begin + int(np.argmax(running[1:] >= hi))
+            raise LogFormatError(f"frame {late} is stamped {hi - t0:.0f} s after the first input "
+                                 f"frame ({rows:.3g} output frames): timestamps from another clock? split the log")
+        due, slot_of = [], []
+        for i, p in enumerate(self.periods):
+            k0 = max(0, int(np.floor((lo - t0) / p)) - 1) if math.isfinite(lo) else 0
+            k = np.arange(k0, int(np.floor((hi - t0) / p)) + 2)
+            d = t0 + k * p  # Slot.due: anchor + k * period, as engine.ticks computes it
+            d = d[(d > lo) & (d <= hi)]
+            due.append(d)
+            slot_of.append(np.full(d.size, i))
+        d = np.concatenate(due)
+        s = np.concatenate(slot_of)
+        order = np.lexsort((self.keys_n[s], self.keys_p[s], d))
+        d, s = d[order], s[order]
+        first = np.ones(d.size, dtype=bool)
+        first[1:] = d[1:] != d[:-1]
+        tick_t, local = d[first], np.cumsum(first) - 1
+        fed = np.searchsorted(running[1:], tick_t, side="left") + begin
+        rows_out = np.stack([local + self.n_ticks, s], axis=1)
+        self.n_ticks += int(tick_t.size)
+        return tick_t, fed, rows_out
+
+
+class _Carry:
+    """Everything else a chunk hands to the next (see the module's docstring)."""
+
+    def __init__(self, plan: BatchPlan, settings: "Settings") -> None:
+        self.bank = EstimatorBank(settings.estimation)
+        self.vehicle = settings.estimation.turn.on
+        self.last = {name: (math.nan, math.nan, False) for name in INPUT_MESSAGE}  # t, period, seen
+        self.initialised = False
+        self.totals: dict[str, int] = {}
+        self.asin_total = 0
+        self.asin_at_last_diag = 0
+        self.counters = {s.name: 0 for s in plan.schedule.slots}
+        self.reasons: dict[str, int] = {}
+        self.started = 0.0
+
+
+def _estimates(carry: _Carry, ev: _Events, fed_before: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The bank fed this chunk's samples, read at each tick (estimates, asin flag, turn state
+    (made, active, speed)); the samples after the last tick are fed too (the next chunk's)."""
+    bank = carry.bank
+    kinds, ts, va, vb = ev.kind.tolist(), ev.merged(0).tolist(), ev.merged(1).tolist(), ev.merged(2).tolist()
+    on = (bank.on_pendulum, bank.on_gyro, None, bank.on_speed, bank.on_yaw)
+    on_a = bank.on_accel
+    estimates, take = bank.estimates, bank.take_asin_saturated
+    out, flags, turn = [], [], []
+    e = 0
+    for stop in fed_before.tolist() + [len(kinds)]:
+        while e < stop:
+            k = kinds[e]
+            if k == 2:
+                on_a(ts[e], va[e], vb[e])
+            else:
+                on[k](ts[e], va[e])  # type: ignore[misc]
+            e += 1
+        if len(out) < fed_before.size:
+            out.append(estimates())
+            flags.append(take())
+            tc = bank.turn
+            turn.append((tc is not None, tc is not None and tc.active, tc.speed if tc is not None else math.nan))
+    est = np.array(out, dtype=np.float64).reshape(len(out), len(FIELDS))
+    return est, np.array(flags, dtype=bool), np.array(turn, dtype=np.float64).reshape(len(turn), 3)
+
+
+def run_chunk(fa: FrameArrays, plan: BatchPlan, ticks: _Ticks, carry: _Carry, settings: "Settings") -> Outputs:
+    """One chunk's output frames (engine.run_arrays with the state carried in ``ticks`` and ``carry``)."""
+    inputs = run_inputs(fa, plan)
+    for k, v in inputs.reasons.items():
+        carry.reasons[k] = carry.reasons.get(k, 0) + v
+    begin = 0
+    if ticks.t0 is None and inputs.start is not None:
+        ticks.t0 = carry.started = float(fa.t[inputs.start])
+        begin = inputs.start + 1
+    tick_t, fed, rows = ticks.chunk(fa.t, begin)
+    ticks.offset += len(fa)
+    n = tick_t.size
+    ev = _Events(inputs.streams, vehicle=carry.vehicle)
+    est, asin, turn = _estimates(carry, ev, np.searchsorted(ev.index, fed, side="left"))
+    missing, seen = {}, {}
+    for name in INPUT_MESSAGE:
+        stream, state = inputs.streams[name], plan.inputs[name]
+        last_t, last_p, was_seen = carry.last[name]
+        k = np.searchsorted(stream.index, fed, side="left") - 1
+        here = k >= 0
+        kk = np.maximum(k, 0)
+        fallback_t = last_t if was_seen else carry.started
+        seen[name] = here | was_seen
+        last = np.where(here, stream.t[kk] if stream.t.size else fallback_t, fallback_t)
+        period = np.where(here, stream.period[kk] if stream.period.size else last_p, last_p if was_seen else np.nan)
+        if state.settings.deadline_s > 0:
+            deadline = np.full(n, state.settings.deadline_s)
+        else:
+            deadline = np.where(np.isnan(period), state.default_deadline, DEADLINE_PERIODS * period)
+        missing[name] = tick_t - last > deadline
+        if stream.t.size:
+            carry.last[name] = (float(stream.t[-1]), float(stream.period[-1]), True)
+    primary = est[:, _F[settings.estimation.primary]] if n else np.zeros(0)
+    code, degraded = _turn_codes(settings, turn, missing)
+    status = _status(plan, primary, missing, seen, n, degraded, carry.initialised)
+    if n:
+        carry.initialised = bool(status[-1] != TILT_STATUS["INIT"])
+    cum = {}
+    for key, v in inputs.events.items():
+        cum[key] = carry.totals.get(key, 0) + _sum_before(v, fed)
+        carry.totals[key] = carry.totals.get(key, 0) + int(v.sum())
+    ctx = _Context(plan, est, status, primary, missing, seen, cum, asin, code)
+    local = rows.copy()
+    local[:, 0] -= ticks.n_ticks - n
+    latch = _latch(carry, plan, local, asin)
+    return _encode(plan, tick_t, local, ctx, counters=carry.counters, latch=latch)
+
+
+def _turn_codes(settings: "Settings", turn: np.ndarray, missing: dict) -> tuple[np.ndarray, np.ndarray]:
+    """pipeline.turn.turn_state per tick from the bank's compensator as each tick saw it."""
+    n = turn.shape[0]
+    if not settings.estimation.turn.on or not n:
+        return np.full(n, OFF, dtype=np.int64), np.zeros(n, dtype=bool)
+    made, active, speed = turn[:, 0] > 0, turn[:, 1] > 0, turn[:, 2]
+    on = active & ~missing["speed"] & ~missing["yaw"]
+    code = np.where(~made, OFF, np.where(on, ACTIVE, NO_INPUTS))
+    with np.errstate(invalid="ignore"):
+        moving = ~(speed <= settings.estimation.turn.moving_speed)
+    return code, made & ~on & moving
+
+
+def _latch(carry: _Carry, plan: BatchPlan, rows: np.ndarray, asin: np.ndarray) -> np.ndarray:
+    """engine._diag_latch with the flags counted before this chunk and at its last diag frame."""
+    names = [s.name for s in plan.schedule.slots]
+    upto = carry.asin_total + np.cumsum(asin)
+    is_diag = np.array([name.startswith("TiltDiag") for name in names], dtype=bool)[rows[:, 1]] if rows.size \
+        else np.zeros(0, dtype=bool)
+    diag_rows = np.flatnonzero(is_diag)
+    latch = np.zeros(rows.shape[0], dtype=bool)
+    if diag_rows.size:
+        at = upto[rows[diag_rows, 0]]
+        before = np.concatenate(([carry.asin_at_last_diag], at[:-1]))
+        latch[diag_rows] = at - before > 0
+        carry.asin_at_last_diag = int(at[-1])
+    carry.asin_total += int(asin.sum())
+    return latch
+
+
+def process_log_chunked(source: Path | str, target: Path | str, settings: "Settings",
+                        chunk_frames: int = CHUNK_FRAMES) -> ProcessReport:
+    """:func:`tiltcan.logs.process_log` a chunk at a time: the same output bytes and report."""
+    if chunk_frames < 1:
+        raise LogFormatError(f"chunk size {chunk_frames}: must be at least one frame")
+    writer = OutputAppender(target)
+    plan = BatchPlan(settings)
+    ticks, carry = _Ticks(plan), _Carry(plan, settings)
+    frames_in = frames_out = 0
+    first_time = last_time = math.nan
+    channel: object = None
+    try:
+        for fa in iter_chunks(source, chunk_frames):
+            if not frames_in:
+                channel, first_time = fa.first_channel, float(fa.t[0])
+            try:
+                out = run_chunk(fa, plan, ticks, carry, settings)
+            except LogFormatError as exc:
+                raise LogFormatError(f"input log {source}: {exc}") from exc
+            writer.append(out, channel)
+            frames_in += len(fa)
+            frames_out += int(out.t.size)
+            last_time = float(fa.t[-1])
+    finally:
+        writer.close(channel)
+    if not frames_in:
+        raise LogFormatError(f"input log {source}: no CAN frames in it (empty, or not a {Path(source).suffix} log)")
+    report = ProcessReport(frames_in=frames_in, frames_out=frames_out)
+    report.first_time, report.last_time = first_time, last_time
+    counters = plan.counters
+    for key, v in carry.totals.items():
+        setattr(counters, key, v)
+    counters.frames_in, counters.frames_out = frames_in, frames_out
+    report.counters = counters.as_dict()
+    reasons = dict(carry.reasons)
+    turn = carry.bank.turn
+    if turn is not None:
+        reasons.update({f"turn compensation: {k}": n for k, n in turn.counts.items() if n})
+    report.reasons = dict(sorted(reasons.items()))
+    return report
+
+
+def run_chunks(chunks: Iterable[FrameArrays], settings: "Settings") -> Outputs:
+    """The output frames of ``chunks`` (one log cut anywhere), joined: what
+    :func:`process_log_chunked` writes, in memory (tests place the boundaries with it)."""
+    plan = BatchPlan(settings)
+    ticks, carry = _Ticks(plan), _Carry(plan, settings)
+    outs = [run_chunk(fa, plan, ticks, carry, settings) for fa in chunks]
+    if not outs:
+        return Outputs(np.zeros(0), np.zeros(0, dtype=np.int64), np.zeros((0, 8), dtype=np.uint8))
+    return Outputs(np.concatenate([o.t for o in outs]), np.concatenate([o.fid for o in outs]),
+                   np.concatenate([o.data for o in outs]))
+
+
+def cut(fa: FrameArrays, at: Iterable[int]) -> Iterator[FrameArrays]:
+    """``fa`` cut before each position of ``at``."""
+    edges = [0, *sorted(set(int(a) for a in at if 0 < a < len(fa))), len(fa)]
+    for a, b in zip(edges[:-1], edges[1:]):
+        yield FrameArrays(fa.t[a:b], fa.fid[a:b], fa.ext[a:b], fa.err[a:b], fa.rtr[a:b], fa.nbytes[a:b],
+                          fa.data[a:b], fa.first_channel)
+
+
+def chunks_of(fa: FrameArrays, size: int) -> Iterator[FrameArrays]:
+    """``fa`` cut into chunks of ``size`` frames (tests place boundaries with it)."""
+    for a in range(0, len(fa), size):
+        b = min(a + size, len(fa))
+        yield FrameArrays(fa.t[a:b], fa.fid[a:b], fa.ext[a:b], fa.err[a:b], fa.rtr[a:b], fa.nbytes[a:b],
+                          fa.data[a:b], fa.first_channel)
