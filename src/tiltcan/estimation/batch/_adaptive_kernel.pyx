@@ -102,13 +102,13 @@ def run_kernel(object est, const int8_t[::1] ks, const double[::1] ts, const dou
     sf = est.still
     tol, block, ox, oy = sf._angle_tol, sf._block, sf._ox, sf._oy
     cdef bint use_accel = sf._use_accel
-    on_g, on_p, on_a = est.on_gyro, est.on_pendulum, est.on_accel
+    on_g, on_p = est.on_gyro, est.on_pendulum
     cdef State s
     _load(est, &s, l)
     cdef Py_ssize_t i = 0, n, stop
     cdef int kind
     cdef bint gap
-    cdef double t, x, y, dt, acc1, acc_dt1, u, ph, h, ju0, ju, d1, e1, p1, d2, e2, psi1, kf, dt2, turn1, ax, ay
+    cdef double t, x, y, dt, acc1, acc_dt1, u, ph, h, ju0, ju, d1, e1, p1, d2, e2, psi1, kf, dt2, turn1, ax, ay, c, sn, rx
     for n in range(stops.shape[0]):
         stop = stops[n]
         while i < stop:
@@ -173,13 +173,14 @@ def run_kernel(object est, const int8_t[::1] ks, const double[::1] ts, const dou
                 _load(est, &s, l)
             elif use_accel:  # StillFusion.on_accel
                 y = ys[i - 1]
-                if s.beta != 0.0:  # in a turn: the streaming method rotates it
-                    _store(est, &s)
-                    on_a(x, y)
-                    _load(est, &s, l)
-                    continue
                 ax = x - ox
                 ay = y - oy
+                if s.beta != 0.0:  # in a turn: rotated by beta (StillFusion.on_accel's operations)
+                    c = cos(s.beta)
+                    sn = sin(s.beta)
+                    rx = ax * c + ay * sn
+                    ay = ay * c - ax * sn
+                    ax = rx
                 s.a0 += ax
                 s.a1 += ay
                 s.a2 += ax * ax
