@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING, Callable, Iterable, Iterator
 import can
 
 from tiltcan.errors import LogFormatError
-from tiltcan.evaluation import Series, decode_outputs, load_truth, pot_reference
+from tiltcan.evaluation import ANGLE_SIGNALS, Series, decode_outputs, load_truth, pot_reference
 from tiltcan.logs import read_frames, run_frames
 from tiltcan.wire import Codec
 
@@ -86,10 +86,10 @@ def load(
             except LogFormatError as exc:
                 raise LogFormatError(f"input log {log}: no {beside_truth(log).name} beside it and {exc}") from exc
         outputs = run_frames(Pipeline(settings), wrap(read_frames(log), f"running the pipeline over {log.name}"))
-        series, bad = decode_outputs(outputs, codec)
+        series, bad = decode_outputs(outputs, codec, ANGLE_SIGNALS)
         return Evaluated(series, bad, reference, name, True, log)
     if truth is None and inputs is None:
         raise LogFormatError(f"output log {log}: give --truth FILE (*.truth.npz) or --inputs IN (a log with PotAngle)")
     reference = load_truth(truth) if truth is not None else pot_reference(read_frames(inputs), codec)
-    series, bad = decode_outputs(wrap(read_frames(log), f"decoding {log.name}"), codec)
+    series, bad = decode_outputs(wrap(read_frames(log), f"decoding {log.name}"), codec, ANGLE_SIGNALS)
     return Evaluated(series, bad, reference, str(truth or inputs), False, inputs)

@@ -8,6 +8,7 @@ against the reference interpolated there.
 from __future__ import annotations
 
 import math
+from array import array
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterable
@@ -43,10 +44,14 @@ class Score:
     coverage: float  # fraction of the scored span with a value (not SNA)
 
 
-def decode_outputs(frames: Iterable[can.Message], codec: Codec | None = None) -> tuple[dict[str, Series], int]:
-    """Every output signal as a time series; returns (series, frames failing E2E)."""
+def decode_outputs(frames: Iterable[can.Message], codec: Codec | None = None,
+                   signals: Iterable[str] | None = None) -> tuple[dict[str, Series], int]:
+    """Every output signal (or those named in ``signals``) as a time series; returns (series,
+    frames failing E2E, of every output message). Values are kept as 8-byte doubles (``array``), so an hour of outputs
+    costs ~6 MB per 100 Hz signal."""
     codec = codec if codec is not None else Codec()
-    columns: dict[str, tuple[list[float], list[float]]] = {}
+    wanted = frozenset(signals) if signals is not None else None
+    columns: dict[str, tuple[array, array]] = {}
     bad = 0
     for msg in frames:
         message = codec.message_by_id(msg.arbitration_id)
@@ -61,11 +66,14 @@ def decode_outputs(frames: Iterable[can.Message], codec: Codec | None = None) ->
             bad += 1
             continue
         for name, value in decoded.values.items():
-            if isinstance(value, (int, float)):
-                ts, vs = columns.setdefault(name, ([], []))
-                ts.append(msg.timestamp)
-                vs.append(float(value))
-    return {k: Series(np.asarray(t), np.asarray(v)) for k, (t, v) in columns.items()}, bad
+            if isinstance(value, (int, float)) and (wanted is None or name in wanted):
+                col = columns.get(name)
+                if col is None:
+                    col = columns[name] = (array("d"), array("d"))
+                col[0].append(msg.timestamp)
+                col[1].append(float(value))
+    return {k: Series(np.frombuffer(t, dtype=np.float64), np.frombuffer(v, dtype=np.float64))
+            for k, (t, v) in columns.items()}, bad
 
 
 def load_truth(path: Path | str) -> Series:

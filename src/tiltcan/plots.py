@@ -36,6 +36,7 @@ STYLES = {"TiltAngle": "--", "TiltAlg3": ":"}  # they often coincide with TiltKa
 DPI = 120
 MIN_SWEEP_CYCLES = 8     # a reference with fewer cycles is not a sweep
 MIN_SWEEP_RATIO = 2.0    # ... nor one whose cycle frequencies span less than this ratio
+MAX_POINTS = 20_000      # points drawn per line: a longer one is drawn as its min/max envelope
 
 
 def _pyplot():
@@ -59,6 +60,25 @@ def _save(fig, path: Path, svg: bool) -> list[Path]:
     return paths
 
 
+def envelope(t: np.ndarray, v: np.ndarray, max_points: int = MAX_POINTS) -> tuple[np.ndarray, np.ndarray]:
+    """At most ``max_points`` of the line (t, v) to draw: each of ``max_points / 2`` runs of
+    consecutive points by its lowest and highest, in time order (peaks survive; the numbers
+    are computed on every point, not on this)."""
+    n = t.size
+    if n <= max_points:
+        return t, v
+    runs = max_points // 2
+    k = -(-n // runs)
+    pad = runs * k - n
+    lo = np.concatenate((np.where(np.isnan(v), np.inf, v), np.full(pad, np.inf))).reshape(runs, k)
+    hi = np.concatenate((np.where(np.isnan(v), -np.inf, v), np.full(pad, -np.inf))).reshape(runs, k)
+    base = np.arange(runs) * k
+    a, b = base + lo.argmin(axis=1), base + hi.argmax(axis=1)
+    pos = np.sort(np.concatenate((np.minimum(a, b), np.maximum(a, b))))
+    pos = np.minimum(pos, n - 1)
+    return t[pos], v[pos]
+
+
 def _span(s: Series, reference: Series, settle_s: float) -> np.ndarray:
     return (s.t >= reference.t[0] + settle_s) & (s.t <= reference.t[-1])
 
@@ -73,14 +93,15 @@ def estimator_figure(plt: "ModuleType", name: str, s: Series, reference: Series,
     t0 = reference.t[0]
     fig, (top, bottom) = plt.subplots(2, 1, figsize=(11, 7), sharex=True, height_ratios=(3, 2))
     colour = COLOURS.get(name, "#1f77b4")
-    top.plot(reference.t[ref_keep] - t0, reference.value[ref_keep], color="black", lw=2.2, label=ref_label)
-    top.plot(t - t0, v, color=colour, lw=1.1, label=name)
+    rt, rv = envelope(reference.t[ref_keep] - t0, reference.value[ref_keep])
+    top.plot(rt, rv, color="black", lw=2.2, label=ref_label)
+    top.plot(*envelope(t - t0, v), color=colour, lw=1.1, label=name)
     top.set_ylabel("tilt angle, deg")
     top.legend(loc="best")
     top.grid(True, alpha=0.3)
     stats = f"RMS {score.rms:.3f} deg, max {score.max_abs:.3f} deg" if score and score.samples else "no values"
     top.set_title(f"{name}: {title} ({stats})")
-    bottom.plot(t - t0, err, color=colour, lw=1.0)
+    bottom.plot(*envelope(t - t0, err), color=colour, lw=1.0)
     bottom.axhline(0.0, color="black", lw=0.8)
     bottom.set_ylabel("error, deg")
     bottom.set_xlabel("time, s")
@@ -137,12 +158,16 @@ def is_sweep(reference: Series, settle_s: float) -> bool:
 def sweep_errors(s: Series, reference: Series, crossings: np.ndarray) -> np.ndarray:
     """RMS error of ``s`` over each cycle between consecutive ``crossings`` (nan where no values)."""
     out = np.full(max(0, crossings.size - 1), math.nan)
-    ok = np.isfinite(s.value)
-    for i in range(out.size):
-        sel = ok & (s.t >= crossings[i]) & (s.t < crossings[i + 1])
-        if np.any(sel):
-            err = s.value[sel] - np.interp(s.t[sel], reference.t, reference.value)
-            out[i] = float(np.sqrt(np.mean(err**2)))
+    ok = np.isfinite(s.value) & (s.t >= crossings[0]) & (s.t < crossings[-1]) if crossings.size else None
+    if not out.size or not ok.any():  # type: ignore[union-attr]
+        return out
+    t = s.t[ok]
+    err2 = (s.value[ok] - np.interp(t, reference.t, reference.value)) ** 2
+    cycle = np.searchsorted(crossings, t, side="right") - 1  # t in [crossings[i], crossings[i + 1])
+    n = np.bincount(cycle, minlength=out.size)[:out.size]
+    total = np.bincount(cycle, weights=err2, minlength=out.size)[:out.size]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        out = np.where(n > 0, np.sqrt(total / np.maximum(n, 1)), math.nan)
     return out
 
 

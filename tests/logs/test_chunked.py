@@ -241,9 +241,10 @@ def test_long_logs_run_in_chunks_by_their_size(tmp_path: Path) -> None:
         f.truncate(40_000_000)  # sparse: ~1.1 M candump lines' worth
     small.write_bytes(b"(0.0) vcan0 100#00\n" * 1000)
     with blf.open("wb") as f:
-        f.truncate(9_000_000)
+        f.truncate(9_000_000)  # no BLF header: judged by its size, ~4 bytes a frame deflated at best
+    real = _write(list(iter_frames(simulate("sigmoid", seconds=1.0, seed=1))), tmp_path / "short.blf")
     assert runs_in_chunks(big) and runs_in_chunks(blf)
-    assert not runs_in_chunks(small)
+    assert not runs_in_chunks(small) and not runs_in_chunks(real)  # a BLF's header counts its objects
     assert runs_in_chunks(small, chunk_frames=100)
 
 

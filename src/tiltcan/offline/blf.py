@@ -119,6 +119,19 @@ def _decode(objs: np.ndarray, start: float) -> FrameArrays | None:
                        (mflags & 0x80) != 0, nbytes, data, int(channel[0]))
 
 
+def header_objects(path: Path) -> int | None:
+    """The object count a BLF file's header states (python-can writes it on close), or None
+    when the header is not a BLF's or says 0 (a writer that never closed)."""
+    with path.open("rb") as f:
+        raw = f.read(_FILE_HEADER.size)
+    if len(raw) < _FILE_HEADER.size:
+        return None
+    header = _FILE_HEADER.unpack_from(raw)
+    if header[0] != b"LOGG":
+        return None
+    return int(header[12]) or None
+
+
 def iter_blf(path: Path, batch_bytes: int = 4 << 20) -> Iterator[FrameArrays | None]:
     """A canonical BLF file's frames, a few containers at a time (about ``batch_bytes`` of
     objects each), never the whole file in memory. Yields None, and stops, where the file

@@ -319,23 +319,32 @@ def batch_models(settings: "Settings") -> bool:
     return not settings.supervision.enabled and e.primary in ANGLES
 
 
-# Bytes per frame of each format, at least (candump -L text of 8-byte frames: ~40; BLF
-# deflated: ~12): a log estimated above WHOLE_LOG_FRAMES runs in chunks.
-_MIN_BYTES_PER_FRAME = {".log": 36, ".blf": 8, ".asc": 40, ".csv": 36, ".trc": 40}
+# Bytes per frame of each text format, at least (candump -L text of 8-byte frames: ~40):
+# a log estimated above WHOLE_LOG_FRAMES runs in chunks. BLF says how many objects it holds.
+_MIN_BYTES_PER_FRAME = {".log": 36, ".asc": 40, ".csv": 36, ".trc": 40}
 WHOLE_LOG_FRAMES = 1_000_000  # ~6.4 min at 2,600 frames/s; the whole-log run's peak RSS ~0.5 GB there
+
+
+def estimated_frames(path: Path) -> int:
+    """About how many frames the log at ``path`` holds (its size; a BLF's header count)."""
+    size = path.stat().st_size
+    if path.suffix.lower() == ".blf":
+        from tiltcan.offline.blf import header_objects
+
+        counted = header_objects(path)
+        return counted if counted is not None else size // 4  # no header count: deflated ~4 bytes a frame at best
+    return size // _MIN_BYTES_PER_FRAME.get(path.suffix.lower(), 36)
 
 
 def runs_in_chunks(source: Path | str, chunk_frames: int | None = None) -> bool:
     """True when ``source`` goes through the chunked engine: asked for (``chunk_frames``), or
-    a file that may hold more than :data:`WHOLE_LOG_FRAMES` frames (judged by its size)."""
+    a file that may hold more than :data:`WHOLE_LOG_FRAMES` frames."""
     if chunk_frames is not None:
         return True
-    path = Path(source)
     try:
-        size = path.stat().st_size
+        return estimated_frames(Path(source)) > WHOLE_LOG_FRAMES
     except OSError:
         return False  # the reader reports it
-    return size > WHOLE_LOG_FRAMES * _MIN_BYTES_PER_FRAME.get(path.suffix.lower(), 36)
 
 
 def process_log_batch(source: Path | str, target: Path | str, settings: "Settings",
