@@ -95,6 +95,9 @@ def test_chunks_of_one_frame(tmp_path: Path) -> None:
     {"estimation.output_filter.enabled": True},
     {"inputs.pendulum.deadline_s": 0.004},
     {"estimation.turn.enabled": True},
+    {"estimation.mount_offset": 0.37},
+    # the still fusion with a calibrated accelerometer: the adaptive loop takes accel samples too
+    {"estimation.accel.calibrated": True, "estimation.accel.offset_x": 0.03, "estimation.accel.offset_y": -0.02},
 ])
 def test_settings_variants_in_chunks(faults_frames, overrides: dict, tmp_path: Path) -> None:
     src = _write(faults_frames[:25_000], tmp_path / "in.log")
@@ -102,9 +105,11 @@ def test_settings_variants_in_chunks(faults_frames, overrides: dict, tmp_path: P
     assert stream == whole == chunks
 
 
-def test_turn_compensation_in_chunks(tmp_path: Path) -> None:
+@pytest.mark.parametrize("accel", [{}, {"estimation.accel.calibrated": True, "estimation.accel.offset_x": 0.03,
+                                         "estimation.accel.offset_y": -0.02}])
+def test_turn_compensation_in_chunks(accel: dict, tmp_path: Path) -> None:
     src = _write(list(iter_frames(simulate("turn", seconds=6.0, seed=13))), tmp_path / "in.log")
-    stream, whole, chunks = _three(src, tmp_path, 1500)
+    stream, whole, chunks = _three(src, tmp_path, 1500, **accel)
     assert stream == whole == chunks
 
 

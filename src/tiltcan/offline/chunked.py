@@ -30,6 +30,7 @@ import numpy as np
 
 from tiltcan.errors import LogFormatError
 from tiltcan.estimation import EstimatorBank
+from tiltcan.estimation.batch.adaptive import applies, run_kernel
 from tiltcan.logs.report import ProcessReport
 from tiltcan.offline.chunk_io import OutputAppender, iter_chunks
 from tiltcan.offline.engine import (
@@ -107,6 +108,12 @@ class _Carry:
     def __init__(self, plan: BatchPlan, settings: "Settings") -> None:
         self.bank = EstimatorBank(settings.estimation)
         self.vehicle = settings.estimation.turn.on
+        e = settings.estimation
+        # the adaptive primary through its compiled loop (not with the output FIR: it reads
+        # every estimator at every sample)
+        self.fast_adaptive = (run_kernel is not None and e.primary == "adaptive" and not e.output_filter.enabled
+                              and applies(self.bank._adaptive))  # noqa: SLF001
+        self.gap_s = e.gap_s
         self.last = {name: (math.nan, math.nan, False) for name in INPUT_MESSAGE}  # t, period, seen
         self.initialised = False
         self.totals: dict[str, int] = {}
@@ -119,29 +126,62 @@ class _Carry:
 
 def _estimates(carry: _Carry, ev: _Events, fed_before: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The bank fed this chunk's samples, read at each tick (estimates, asin flag, turn state
-    (made, active, speed)); the samples after the last tick are fed too (the next chunk's)."""
+    (made, active, speed)); the samples after the last tick are fed too (the next chunk's).
+
+    With the ``adaptive`` primary and its compiled loop (batch/adaptive.py), the bank runs
+    without it and the loop is fed the samples the bank takes, as the bank would feed it
+    (its turn inputs read from the bank's compensator after each pendulum sample); the
+    AdaptiveTilt object itself carries its state to the next chunk."""
     bank = carry.bank
+    est = bank._adaptive if carry.fast_adaptive else None  # noqa: SLF001
+    if est is not None:
+        bank._run_adaptive = False  # noqa: SLF001 - the compiled loop below feeds it instead
     kinds, ts, va, vb = ev.kind.tolist(), ev.merged(0).tolist(), ev.merged(1).tolist(), ev.merged(2).tolist()
     on = (bank.on_pendulum, bank.on_gyro, None, bank.on_speed, bank.on_yaw)
     on_a = bank.on_accel
     estimates, take = bank.estimates, bank.take_asin_saturated
-    out, flags, turn = [], [], []
+    out, flags, turn, reads = [], [], [], []
+    rec: list[tuple[float, float, float, float, float, float]] = []  # the adaptive loop's samples
+    push = rec.append
+    use_accel = est is not None and est.uses_accel
+    pch, gch = bank._pch, bank._gch  # noqa: SLF001 - whether the bank took a sample
     e = 0
     for stop in fed_before.tolist() + [len(kinds)]:
         while e < stop:
-            k = kinds[e]
+            k, t = kinds[e], ts[e]
             if k == 2:
-                on_a(ts[e], va[e], vb[e])
+                on_a(t, va[e], vb[e])
+                if use_accel and bank._accel_t == t:  # noqa: SLF001
+                    push((2, t, va[e], vb[e], 1.0, 0.0))
             else:
-                on[k](ts[e], va[e])  # type: ignore[misc]
+                on[k](t, va[e])  # type: ignore[misc]
+                if est is not None:
+                    if k == 1:
+                        if gch.t == t:
+                            push((1, t, va[e], 0.0, 1.0, 0.0))
+                    elif k == 0 and pch.t == t:
+                        tc = bank.turn
+                        push((0, t, va[e], 0.0, 1.0, 0.0) if tc is None else
+                             (0, t, va[e], tc.beta_rad, tc.stiffness, tc.beta_lp))
             e += 1
         if len(out) < fed_before.size:
             out.append(estimates())
             flags.append(take())
+            reads.append(len(rec))
             tc = bank.turn
             turn.append((tc is not None, tc is not None and tc.active, tc.speed if tc is not None else math.nan))
-    est = np.array(out, dtype=np.float64).reshape(len(out), len(FIELDS))
-    return est, np.array(flags, dtype=bool), np.array(turn, dtype=np.float64).reshape(len(turn), 3)
+    if est is not None:
+        values = np.empty(len(reads) + 1)
+        cols = np.array(rec, dtype=np.float64).reshape(len(rec), 6).T
+        run_kernel(est, cols[0].astype(np.int8), *(np.ascontiguousarray(c) for c in cols[1:]),
+                   np.asarray(reads + [len(rec)], dtype=np.int64), carry.gap_s, values)
+    est_arr = np.array(out, dtype=np.float64).reshape(len(out), len(FIELDS))
+    if est is not None and len(out):
+        est_arr[:, _ADAPTIVE] = values[:-1] - bank._mount if bank._mount else values[:-1]  # noqa: SLF001 - estimates()
+    return est_arr, np.array(flags, dtype=bool), np.array(turn, dtype=np.float64).reshape(len(turn), 3)
+
+
+_ADAPTIVE = FIELDS.index("adaptive")
 
 
 def run_chunk(fa: FrameArrays, plan: BatchPlan, ticks: _Ticks, carry: _Carry, settings: "Settings") -> Outputs:
