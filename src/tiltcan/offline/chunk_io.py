@@ -45,8 +45,8 @@ def iter_chunks(source: Path | str, chunk_frames: int) -> Iterator[FrameArrays]:
         held += len(fa)
         while held >= chunk_frames:
             joined = _concat(pending)
-            yield _rows(joined, 0, chunk_frames)
-            rest = _rows(joined, chunk_frames, len(joined))
+            yield joined.rows(0, chunk_frames)
+            rest = joined.rows(chunk_frames, len(joined))
             pending, held = ([rest] if len(rest) else []), len(rest)
     if held:
         yield _concat(pending)
@@ -130,11 +130,6 @@ def _empty(channel: object) -> FrameArrays:
     z = np.zeros(0, dtype=bool)
     return FrameArrays(np.zeros(0), np.zeros(0, dtype=np.int64), z, z.copy(), z.copy(), np.zeros(0, dtype=np.int64),
                        np.zeros((0, 8), dtype=np.uint8), channel)
-
-
-def _rows(fa: FrameArrays, a: int, b: int) -> FrameArrays:
-    return FrameArrays(fa.t[a:b], fa.fid[a:b], fa.ext[a:b], fa.err[a:b], fa.rtr[a:b], fa.nbytes[a:b], fa.data[a:b],
-                       fa.first_channel)
 
 
 def _concat(parts: list[FrameArrays]) -> FrameArrays:

@@ -320,13 +320,4 @@ def cut(fa: FrameArrays, at: Iterable[int]) -> Iterator[FrameArrays]:
     """``fa`` cut before each position of ``at``."""
     edges = [0, *sorted(set(int(a) for a in at if 0 < a < len(fa))), len(fa)]
     for a, b in zip(edges[:-1], edges[1:]):
-        yield FrameArrays(fa.t[a:b], fa.fid[a:b], fa.ext[a:b], fa.err[a:b], fa.rtr[a:b], fa.nbytes[a:b],
-                          fa.data[a:b], fa.first_channel)
-
-
-def chunks_of(fa: FrameArrays, size: int) -> Iterator[FrameArrays]:
-    """``fa`` cut into chunks of ``size`` frames (tests place boundaries with it)."""
-    for a in range(0, len(fa), size):
-        b = min(a + size, len(fa))
-        yield FrameArrays(fa.t[a:b], fa.fid[a:b], fa.ext[a:b], fa.err[a:b], fa.rtr[a:b], fa.nbytes[a:b],
-                          fa.data[a:b], fa.first_channel)
+        yield fa.rows(a, b)

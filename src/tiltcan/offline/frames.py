@@ -24,6 +24,11 @@ class FrameArrays:
     def __len__(self) -> int:
         return int(self.t.size)
 
+    def rows(self, a: int, b: int) -> "FrameArrays":
+        """Frames ``a`` to ``b`` (views, not copies)."""
+        return FrameArrays(self.t[a:b], self.fid[a:b], self.ext[a:b], self.err[a:b], self.rtr[a:b], self.nbytes[a:b],
+                           self.data[a:b], self.first_channel)
+
     @classmethod
     def from_messages(cls, messages: Iterable[object]) -> "FrameArrays":
         """From python-can messages (the reader path for formats without a numpy parser)."""
