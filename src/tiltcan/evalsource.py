@@ -92,4 +92,5 @@ def load(
         raise LogFormatError(f"output log {log}: give --truth FILE (*.truth.npz) or --inputs IN (a log with PotAngle)")
     reference = load_truth(truth) if truth is not None else pot_reference(read_frames(inputs), codec)
     series, bad = decode_outputs(wrap(read_frames(log), f"decoding {log.name}"), codec, ANGLE_SIGNALS)
-    return Evaluated(series, bad, reference, str(truth or inputs), False, inputs)
+    name = str(truth) if truth is not None else f"{inputs} (PotAngle)"
+    return Evaluated(series, bad, reference, name, False, inputs)

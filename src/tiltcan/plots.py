@@ -36,7 +36,8 @@ STYLES = {"TiltAngle": "--", "TiltAlg3": ":"}  # they often coincide with TiltKa
 DPI = 120
 MIN_SWEEP_CYCLES = 8     # a reference with fewer cycles is not a sweep
 MIN_SWEEP_RATIO = 2.0    # ... nor one whose cycle frequencies span less than this ratio
-MAX_POINTS = 20_000      # points drawn per line: a longer one is drawn as its min/max envelope
+MAX_POINTS = 20_000      # points drawn per line: a longer one is drawn as its min/max band
+BUCKETS = 2_000          # runs of that band (the figures are 1,320 pixels wide)
 
 
 def _pyplot():
@@ -60,23 +61,33 @@ def _save(fig, path: Path, svg: bool) -> list[Path]:
     return paths
 
 
-def envelope(t: np.ndarray, v: np.ndarray, max_points: int = MAX_POINTS) -> tuple[np.ndarray, np.ndarray]:
-    """At most ``max_points`` of the line (t, v) to draw: each of ``max_points / 2`` runs of
-    consecutive points by its lowest and highest, in time order (peaks survive; the numbers
-    are computed on every point, not on this)."""
+def envelope(t: np.ndarray, v: np.ndarray, buckets: int = BUCKETS) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The line (t, v) in ``buckets`` runs of consecutive points: each run's mid time, lowest
+    and highest value (nan where it has none). Drawn as a band, a long line costs what a short
+    one does (a 20,000-point zigzag of vibration noise took ~80 MB to rasterise); the numbers
+    are computed on every point, not on this."""
     n = t.size
-    if n <= max_points:
-        return t, v
-    runs = max_points // 2
-    k = -(-n // runs)
+    k = -(-n // buckets)
+    runs = -(-n // k)
     pad = runs * k - n
-    lo = np.concatenate((np.where(np.isnan(v), np.inf, v), np.full(pad, np.inf))).reshape(runs, k)
-    hi = np.concatenate((np.where(np.isnan(v), -np.inf, v), np.full(pad, -np.inf))).reshape(runs, k)
-    base = np.arange(runs) * k
-    a, b = base + lo.argmin(axis=1), base + hi.argmax(axis=1)
-    pos = np.sort(np.concatenate((np.minimum(a, b), np.maximum(a, b))))
-    pos = np.minimum(pos, n - 1)
-    return t[pos], v[pos]
+    with np.errstate(all="ignore"):
+        lo = np.concatenate((np.where(np.isnan(v), np.inf, v), np.full(pad, np.inf))).reshape(runs, k).min(axis=1)
+        hi = np.concatenate((np.where(np.isnan(v), -np.inf, v), np.full(pad, -np.inf))).reshape(runs, k).max(axis=1)
+    empty = ~np.isfinite(lo)
+    lo[empty], hi[empty] = np.nan, np.nan
+    first = np.arange(runs) * k
+    last = np.minimum(first + k - 1, n - 1)
+    return 0.5 * (t[first] + t[last]), lo, hi
+
+
+def draw(ax, t: np.ndarray, v: np.ndarray, **style: object) -> None:  # type: ignore[no-untyped-def]
+    """``ax.plot`` for up to MAX_POINTS points; a longer line as its min/max band."""
+    if t.size <= MAX_POINTS:
+        ax.plot(t, v, **style)
+        return
+    tb, lo, hi = envelope(t, v)
+    ax.fill_between(tb, lo, hi, color=style.get("color"), label=style.get("label"), linewidth=0.6,
+                    edgecolor=style.get("color"))
 
 
 def _span(s: Series, reference: Series, settle_s: float) -> np.ndarray:
@@ -93,15 +104,14 @@ def estimator_figure(plt: "ModuleType", name: str, s: Series, reference: Series,
     t0 = reference.t[0]
     fig, (top, bottom) = plt.subplots(2, 1, figsize=(11, 7), sharex=True, height_ratios=(3, 2))
     colour = COLOURS.get(name, "#1f77b4")
-    rt, rv = envelope(reference.t[ref_keep] - t0, reference.value[ref_keep])
-    top.plot(rt, rv, color="black", lw=2.2, label=ref_label)
-    top.plot(*envelope(t - t0, v), color=colour, lw=1.1, label=name)
+    draw(top, reference.t[ref_keep] - t0, reference.value[ref_keep], color="black", lw=2.2, label=ref_label)
+    draw(top, t - t0, v, color=colour, lw=1.1, label=name)
     top.set_ylabel("tilt angle, deg")
     top.legend(loc="best")
     top.grid(True, alpha=0.3)
     stats = f"RMS {score.rms:.3f} deg, max {score.max_abs:.3f} deg" if score and score.samples else "no values"
     top.set_title(f"{name}: {title} ({stats})")
-    bottom.plot(*envelope(t - t0, err), color=colour, lw=1.0)
+    draw(bottom, t - t0, err, color=colour, lw=1.0)
     bottom.axhline(0.0, color="black", lw=0.8)
     bottom.set_ylabel("error, deg")
     bottom.set_xlabel("time, s")

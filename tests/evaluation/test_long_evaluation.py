@@ -6,23 +6,21 @@ from __future__ import annotations
 import numpy as np
 
 from tiltcan.evaluation import Series
-from tiltcan.plots import MAX_POINTS, envelope, sweep_errors
+from tiltcan.plots import BUCKETS, envelope, sweep_errors
 
 
-def test_a_long_line_is_drawn_as_its_envelope() -> None:
+def test_a_long_line_is_drawn_as_its_min_max_band() -> None:
     rng = np.random.default_rng(3)
     t = np.arange(1_000_003) * 0.01
     v = rng.normal(size=t.size)
     v[123_457], v[876_543] = 9.0, -8.0  # one spike each way
-    v[500_000:500_100] = np.nan  # a gap (SNA)
-    tt, vv = envelope(t, v)
-    assert tt.size <= MAX_POINTS
-    assert np.all(np.diff(tt) >= 0)  # in time order
-    assert 9.0 in vv and -8.0 in vv
-    assert np.nanmax(vv) == np.nanmax(v) and np.nanmin(vv) == np.nanmin(v)
-    short_t, short_v = envelope(t[:100], v[:100])
-    assert np.array_equal(short_t, t[:100])
-    assert np.array_equal(short_v, v[:100])
+    v[500_000:501_000] = np.nan  # a gap (SNA) longer than a run
+    tb, lo, hi = envelope(t, v)
+    assert tb.size <= BUCKETS and np.all(np.diff(tb) > 0)
+    assert np.nanmax(hi) == 9.0 and np.nanmin(lo) == -8.0
+    assert np.isnan(lo).any() and np.isnan(hi).any()  # the gap stays a gap
+    k = -(-t.size // BUCKETS)
+    assert lo[3] == v[3 * k:4 * k].min() and hi[3] == v[3 * k:4 * k].max()  # a run by hand
 
 
 def test_sweep_errors_per_cycle_by_hand() -> None:
