@@ -69,16 +69,12 @@ def build(folder: Path, hours: list[float], formats: list[str]) -> dict[tuple[st
 
 
 def _tree_rss_kb(pid: int) -> int:
-    """Resident set of ``pid`` and its children (kB), from /proc."""
-    total = 0
-    pids = [pid]
-    try:
-        children = Path(f"/proc/{pid}/task/{pid}/children").read_text().split()
-        pids += [int(c) for c in children]
-    except OSError:
-        pass
-    for p in pids:
+    """Resident set of ``pid`` and all its descendants (kB), from /proc."""
+    total, todo = 0, [pid]
+    while todo:
+        p = todo.pop()
         try:
+            todo += [int(c) for c in Path(f"/proc/{p}/task/{p}/children").read_text().split()]
             for line in Path(f"/proc/{p}/status").read_text().splitlines():
                 if line.startswith("VmRSS:"):
                     total += int(line.split()[1])
@@ -88,7 +84,8 @@ def _tree_rss_kb(pid: int) -> int:
 
 
 def timed(cmd: list[str]) -> tuple[float, float, int]:
-    """(wall s, peak RSS MB of the largest process, peak RSS MB of the process tree)."""
+    """(wall s, peak RSS MB of the largest process, peak RSS MB of the process tree below
+    /usr/bin/time)."""
     with tempfile.NamedTemporaryFile("r") as stats:
         proc = subprocess.Popen(["/usr/bin/time", "-f", "%e %M", "-o", stats.name, *cmd])
         peak = 0

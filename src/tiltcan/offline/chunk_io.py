@@ -17,9 +17,9 @@ from typing import TYPE_CHECKING, BinaryIO, Iterator
 import numpy as np
 
 from tiltcan.errors import LogFormatError
-from tiltcan.logs.suffixes import WRITE_SUFFIXES, checked_suffix
 from tiltcan.offline.candump_text import candump_text
 from tiltcan.offline.frames import FrameArrays
+from tiltcan.offline.writers import OutputWriter, candump_channel, write_messages
 
 if TYPE_CHECKING:
     from tiltcan.offline.engine import Outputs
@@ -140,14 +140,11 @@ def _concat(parts: list[FrameArrays]) -> FrameArrays:
                          ("t", "fid", "ext", "err", "rtr", "nbytes", "data")), first)
 
 
-class OutputAppender:
-    """:class:`tiltcan.offline.writers.OutputWriter`'s bytes, written a chunk at a time."""
+class OutputAppender(OutputWriter):
+    """:class:`OutputWriter`'s bytes, written a chunk at a time (``append``, then ``close``)."""
 
     def __init__(self, path: Path | str) -> None:
-        self.path = Path(path)
-        self.suffix = checked_suffix(self.path, WRITE_SUFFIXES, "output log")
-        if not self.path.parent.is_dir():
-            raise LogFormatError(f"output log {self.path}: folder {self.path.parent} does not exist")
+        super().__init__(path)  # the suffix and the folder checked before anything is read
         self._file: BinaryIO | None = None
         self._writer = None
         self._t_max = -np.inf
@@ -161,9 +158,7 @@ class OutputAppender:
     def _append_candump(self, out: "Outputs", channel: object) -> None:
         """As CanutilsLogWriter: vcan0 by default, canN for a number, a timestamp never
         below the previous one (carried across chunks), received frames flagged R."""
-        name = "vcan0" if channel is None else channel
-        if isinstance(name, int) or (isinstance(name, str) and name.isdigit()):
-            name = f"can{name}"
+        name = candump_channel(channel)
         try:
             if self._file is None:
                 self._file = self.path.open("wb")
@@ -176,19 +171,11 @@ class OutputAppender:
             raise LogFormatError(f"output log {self.path}: cannot write: {exc.strerror or exc}") from exc
 
     def _append_python_can(self, out: "Outputs", channel: object) -> None:
-        import can
-
         from tiltcan.logs.formats import FrameWriter
 
         if self._writer is None:
             self._writer = FrameWriter(self.path)
-        data = out.data
-        for i, (ts, fid) in enumerate(zip(out.t.tolist(), out.fid.tolist())):
-            msg = can.Message(timestamp=ts, arbitration_id=fid, is_extended_id=False, dlc=8,
-                              data=bytearray(data[i].tobytes()))
-            if channel is not None:
-                msg.channel = channel
-            self._writer.write(msg)
+        write_messages(self._writer, out, channel)
 
     def close(self, channel: object = None) -> None:
         """Finish the file (an empty output is still written, as the whole-log writer does)."""
