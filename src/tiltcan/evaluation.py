@@ -47,12 +47,15 @@ class Score:
 def decode_outputs(frames: Iterable[can.Message], codec: Codec | None = None,
                    signals: Iterable[str] | None = None) -> tuple[dict[str, Series], int]:
     """Every output signal (or those named in ``signals``) as a time series; returns (series,
-    frames failing E2E, of every output message). Values are kept as 8-byte doubles (``array``), so an hour of outputs
-    costs ~6 MB per 100 Hz signal."""
+    frames failing E2E, of every output message). Values are kept as 8-byte doubles
+    (``array``), the frames' times once per message (its signals share them; a value that is
+    not a number is nan), so an hour of outputs costs ~3 MB per 100 Hz signal."""
     codec = codec if codec is not None else Codec()
     wanted = frozenset(signals) if signals is not None else None
-    columns: dict[str, tuple[array, array]] = {}
+    per_message: dict[str, tuple[array, dict[str, array]]] = {}
     bad = 0
+    nan = math.nan
+    numeric: set[str] = set()
     for msg in frames:
         message = codec.message_by_id(msg.arbitration_id)
         if message is None or msg.is_extended_id or not message.senders or message.senders[0] != "TILTCAN":
@@ -65,15 +68,29 @@ def decode_outputs(frames: Iterable[can.Message], codec: Codec | None = None,
         if decoded.crc_ok is False:
             bad += 1
             continue
-        for name, value in decoded.values.items():
-            if isinstance(value, (int, float)) and (wanted is None or name in wanted):
-                col = columns.get(name)
-                if col is None:
-                    col = columns[name] = (array("d"), array("d"))
-                col[0].append(msg.timestamp)
-                col[1].append(float(value))
-    return {k: Series(np.frombuffer(t, dtype=np.float64), np.frombuffer(v, dtype=np.float64))
-            for k, (t, v) in columns.items()}, bad
+        entry = per_message.get(message.name)
+        if entry is None:
+            names = [sig.name for sig in message.signals if wanted is None or sig.name in wanted]
+            entry = per_message[message.name] = (array("d"), {name: array("d") for name in names})
+        times, columns = entry
+        if not columns:
+            continue
+        times.append(msg.timestamp)
+        values = decoded.values
+        for name, col in columns.items():
+            value = values.get(name)
+            if isinstance(value, (int, float)):
+                col.append(float(value))
+                numeric.add(name)
+            else:
+                col.append(nan)
+    out = {}
+    for times, columns in per_message.values():
+        t = np.frombuffer(times, dtype=np.float64)
+        for name, col in columns.items():
+            if name in numeric:  # a signal of text values only (choices) has no series
+                out[name] = Series(t, np.frombuffer(col, dtype=np.float64))
+    return out, bad
 
 
 def load_truth(path: Path | str) -> Series:
@@ -92,7 +109,7 @@ def pot_reference(frames: Iterable[can.Message], codec: Codec | None = None) -> 
     """PotAngle from an input log, as the reference (test rigs)."""
     codec = codec if codec is not None else Codec()
     pot_id = codec.message("PotAngle").frame_id
-    ts, vs = [], []
+    ts, vs = array("d"), array("d")
     for msg in frames:
         if msg.arbitration_id != pot_id or msg.is_extended_id:
             continue
@@ -105,7 +122,7 @@ def pot_reference(frames: Iterable[can.Message], codec: Codec | None = None) -> 
             vs.append(decoded.values["PotAngle"])
     if len(ts) < 2:
         raise LogFormatError("input log has no PotAngle frames to use as the reference")
-    return Series(np.asarray(ts), np.asarray(vs))
+    return Series(np.frombuffer(ts, dtype=np.float64), np.frombuffer(vs, dtype=np.float64))
 
 
 def score(series: dict[str, Series], reference: Series, settle_s: float = 1.0,

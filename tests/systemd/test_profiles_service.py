@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 
 from ..vcan import frames as fr
-from ..vcan.scripts import COMMON
+from ..vcan.scripts import COMMON, UNIT_AND_VCAN
 
 pytestmark = [pytest.mark.systemd, pytest.mark.vcan, pytest.mark.timeout(900)]
 
@@ -36,15 +36,7 @@ def service(systemd_guest, tmp_path_factory):
     job = systemd_guest.run(COMMON + f"""
         mkdir -p /etc/tiltcan
         {ENABLE} "$REPO/config/tiltcan.toml" > /etc/tiltcan/tiltcan.toml
-        install -m 644 "$REPO/systemd/tiltcan@.service" /etc/systemd/system/
-        mkdir -p /etc/systemd/system/tiltcan@.service.d
-        printf '[Service]\\nPrivateUsers=no\\n' > /etc/systemd/system/tiltcan@.service.d/uml-guest.conf
-        systemctl daemon-reload
-        ip link add dev "$CAN" type vcan
-        ip link set up "$CAN"
-        systemctl start systemd-udevd
-        udevadm trigger --action=add --subsystem-match=net
-        udevadm settle --timeout=30
+""" + UNIT_AND_VCAN + f"""
         rec
         canplayer -l i -I {data / 'sensors.log'} "$CAN=vcan0" & PLAY=$!
         systemctl start {UNIT} || {{ journalctl -u {UNIT} --no-pager >&2; exit 1; }}

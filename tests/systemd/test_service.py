@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 
 from ..vcan import frames as fr
-from ..vcan.scripts import COMMON
+from ..vcan.scripts import COMMON, UNIT_AND_VCAN
 
 # the module's guest boots in the first test: allow for it
 pytestmark = [pytest.mark.systemd, pytest.mark.vcan, pytest.mark.timeout(900)]
@@ -31,17 +31,7 @@ def service(systemd_guest):
 
         # install as a user would (docs/deploy.md); the venv is already at /opt/tiltcan
         install -D -m 644 "$REPO/config/tiltcan.toml" /etc/tiltcan/tiltcan.toml
-        install -m 644 "$REPO/systemd/tiltcan@.service" /etc/systemd/system/
-        mkdir -p /etc/systemd/system/tiltcan@.service.d
-        # UML guest only: user namespaces fail here (217/USER)
-        printf '[Service]\\nPrivateUsers=no\\n' > /etc/systemd/system/tiltcan@.service.d/uml-guest.conf
-        systemctl daemon-reload
-
-        ip link add dev "$CAN" type vcan
-        ip link set up "$CAN"
-        systemctl start systemd-udevd
-        udevadm trigger --action=add --subsystem-match=net
-        udevadm settle --timeout=30
+""" + UNIT_AND_VCAN + f"""
         systemctl show -p ActiveState sys-subsystem-net-devices-$CAN.device > "$JOB/device.txt"
 
         rec  # from before the start: the first output's kernel time against start's return

@@ -45,3 +45,19 @@ sigterm_daemon() {
 }
 decode() { "$VBIN/python" -m cantools decode --single-line "$REPO/dbc/tiltcan.dbc" < "$JOB/rec.log" > "$JOB/decoded.txt"; }
 """
+
+
+# tiltcan@.service installed as docs/deploy.md says, and the vcan interface brought up with
+# udev told of it (the unit binds to the device); the config is each test's own
+UNIT_AND_VCAN = """
+        install -m 644 "$REPO/systemd/tiltcan@.service" /etc/systemd/system/
+        mkdir -p /etc/systemd/system/tiltcan@.service.d
+        # UML guest only: user namespaces fail here (217/USER)
+        printf '[Service]\\nPrivateUsers=no\\n' > /etc/systemd/system/tiltcan@.service.d/uml-guest.conf
+        systemctl daemon-reload
+        ip link add dev "$CAN" type vcan
+        ip link set up "$CAN"
+        systemctl start systemd-udevd
+        udevadm trigger --action=add --subsystem-match=net
+        udevadm settle --timeout=30
+"""
