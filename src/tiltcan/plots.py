@@ -65,28 +65,23 @@ def envelope(t: np.ndarray, v: np.ndarray, buckets: int = BUCKETS) -> tuple[np.n
     """The line (t, v) in ``buckets`` runs of consecutive points: each run's mid time, lowest
     and highest value (nan where it has none). Drawn as a band, a long line costs what a short
     one does (a 20,000-point zigzag of vibration noise took ~80 MB to rasterise); the numbers
-    are computed on every point, not on this."""
+    are computed on every point, not on this. No copy of the line is made."""
     n = t.size
     k = -(-n // buckets)
-    runs = -(-n // k)
-    pad = runs * k - n
-    with np.errstate(all="ignore"):
-        lo = np.concatenate((np.where(np.isnan(v), np.inf, v), np.full(pad, np.inf))).reshape(runs, k).min(axis=1)
-        hi = np.concatenate((np.where(np.isnan(v), -np.inf, v), np.full(pad, -np.inf))).reshape(runs, k).max(axis=1)
-    empty = ~np.isfinite(lo)
-    lo[empty], hi[empty] = np.nan, np.nan
-    first = np.arange(runs) * k
+    first = np.arange(0, n, k)
     last = np.minimum(first + k - 1, n - 1)
+    with np.errstate(invalid="ignore"):
+        lo, hi = np.fmin.reduceat(v, first), np.fmax.reduceat(v, first)  # nan only where all are
     return 0.5 * (t[first] + t[last]), lo, hi
 
 
-def draw(ax, t: np.ndarray, v: np.ndarray, **style: object) -> None:  # type: ignore[no-untyped-def]
-    """``ax.plot`` for up to MAX_POINTS points; a longer line as its min/max band."""
+def draw(ax, t: np.ndarray, v: np.ndarray, t0: float = 0.0, **style: object) -> None:  # type: ignore[no-untyped-def]
+    """``ax.plot`` of (t - t0, v) for up to MAX_POINTS points; a longer line as its min/max band."""
     if t.size <= MAX_POINTS:
-        ax.plot(t, v, **style)
+        ax.plot(t - t0, v, **style)
         return
     tb, lo, hi = envelope(t, v)
-    ax.fill_between(tb, lo, hi, color=style.get("color"), label=style.get("label"), linewidth=0.6,
+    ax.fill_between(tb - t0, lo, hi, color=style.get("color"), label=style.get("label"), linewidth=0.6,
                     edgecolor=style.get("color"))
 
 
@@ -94,24 +89,35 @@ def _span(s: Series, reference: Series, settle_s: float) -> np.ndarray:
     return (s.t >= reference.t[0] + settle_s) & (s.t <= reference.t[-1])
 
 
+def _spanned(s: Series, reference: Series, settle_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """(t, value) of the scored span: views of ``s`` when its times are in order (as a log's
+    outputs are), copies otherwise."""
+    if s.t.size and bool(np.all(s.t[1:] >= s.t[:-1])):
+        a = int(np.searchsorted(s.t, reference.t[0] + settle_s, side="left"))
+        b = int(np.searchsorted(s.t, reference.t[-1], side="right"))
+        return s.t[a:b], s.value[a:b]
+    keep = _span(s, reference, settle_s)
+    return s.t[keep], s.value[keep]
+
+
 def estimator_figure(plt: "ModuleType", name: str, s: Series, reference: Series, ref_label: str,
                      score: Score | None, settle_s: float, title: str) -> "Figure":
     """Angle vs reference (top) and error vs time (bottom) of one signal."""
-    keep = _span(s, reference, settle_s)
-    t, v = s.t[keep], s.value[keep]
-    ref_keep = (reference.t >= reference.t[0] + settle_s)
-    err = v - np.interp(t, reference.t, reference.value)
+    t, v = _spanned(s, reference, settle_s)
+    ref_from = int(np.searchsorted(reference.t, reference.t[0] + settle_s, side="left"))
+    err = np.interp(t, reference.t, reference.value)
+    np.subtract(v, err, out=err)
     t0 = reference.t[0]
     fig, (top, bottom) = plt.subplots(2, 1, figsize=(11, 7), sharex=True, height_ratios=(3, 2))
     colour = COLOURS.get(name, "#1f77b4")
-    draw(top, reference.t[ref_keep] - t0, reference.value[ref_keep], color="black", lw=2.2, label=ref_label)
-    draw(top, t - t0, v, color=colour, lw=1.1, label=name)
+    draw(top, reference.t[ref_from:], reference.value[ref_from:], t0, color="black", lw=2.2, label=ref_label)
+    draw(top, t, v, t0, color=colour, lw=1.1, label=name)
     top.set_ylabel("tilt angle, deg")
     top.legend(loc="best")
     top.grid(True, alpha=0.3)
     stats = f"RMS {score.rms:.3f} deg, max {score.max_abs:.3f} deg" if score and score.samples else "no values"
     top.set_title(f"{name}: {title} ({stats})")
-    draw(bottom, t - t0, err, color=colour, lw=1.0)
+    draw(bottom, t, err, t0, color=colour, lw=1.0)
     bottom.axhline(0.0, color="black", lw=0.8)
     bottom.set_ylabel("error, deg")
     bottom.set_xlabel("time, s")

@@ -21,6 +21,7 @@ def test_a_long_line_is_drawn_as_its_min_max_band() -> None:
     assert np.isnan(lo).any() and np.isnan(hi).any()  # the gap stays a gap
     k = -(-t.size // BUCKETS)
     assert lo[3] == v[3 * k:4 * k].min() and hi[3] == v[3 * k:4 * k].max()  # a run by hand
+    assert tb[3] == 0.5 * (t[3 * k] + t[4 * k - 1])
 
 
 def test_sweep_errors_per_cycle_by_hand() -> None:
