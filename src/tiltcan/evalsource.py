@@ -19,6 +19,7 @@ import can
 from tiltcan.errors import LogFormatError
 from tiltcan.evaluation import ANGLE_SIGNALS, Series, decode_outputs, load_truth, pot_reference
 from tiltcan.logs import read_frames, run_frames
+from tiltcan.offline.readback import ARRAY_SUFFIXES
 from tiltcan.wire import Codec
 
 if TYPE_CHECKING:
@@ -90,7 +91,39 @@ def load(
         return Evaluated(series, bad, reference, name, True, log)
     if truth is None and inputs is None:
         raise LogFormatError(f"output log {log}: give --truth FILE (*.truth.npz) or --inputs IN (a log with PotAngle)")
-    reference = load_truth(truth) if truth is not None else pot_reference(read_frames(inputs), codec)
-    series, bad = decode_outputs(wrap(read_frames(log), f"decoding {log.name}"), codec, ANGLE_SIGNALS)
+    reference = load_truth(truth) if truth is not None else _pot(inputs, codec, settings)  # type: ignore[arg-type]
+    got = _arrays(log, codec, settings)
+    series, bad = got if got is not None else decode_outputs(wrap(read_frames(log), f"decoding {log.name}"), codec,
+                                                             ANGLE_SIGNALS)
     name = str(truth) if truth is not None else f"{inputs} (PotAngle)"
     return Evaluated(series, bad, reference, name, False, inputs)
+
+
+def _table(settings: "Settings"):  # type: ignore[no-untyped-def]
+    from tiltcan.vehicle.wiring import wiring
+    from tiltcan.wire.table import load_table
+
+    return load_table().with_ids(wiring(settings).moved)
+
+
+def _arrays(log: Path, codec: Codec, settings: "Settings") -> "tuple[dict[str, Series], int] | None":
+    """The scored outputs of a candump or BLF log through the chunked numpy readers (the same
+    series and E2E count as decode_outputs, in bounded memory); None for other formats."""
+    if log.suffix.lower() not in ARRAY_SUFFIXES or not log.is_file():
+        return None
+    from tiltcan.offline.readback import output_series
+
+    table = _table(settings)
+    names = [m.name for m in codec.db.messages if m.senders and m.senders[0] == "TILTCAN"]
+    return output_series(log, [table.message(n) for n in names], frozenset(ANGLE_SIGNALS))
+
+
+def _pot(inputs: Path, codec: Codec, settings: "Settings") -> Series:
+    if inputs.suffix.lower() not in ARRAY_SUFFIXES or not inputs.is_file():
+        return pot_reference(read_frames(inputs), codec)
+    from tiltcan.offline.readback import pot_series
+
+    ref = pot_series(inputs, _table(settings).message("PotAngle"))
+    if ref.t.size < 2:
+        raise LogFormatError("input log has no PotAngle frames to use as the reference")
+    return ref

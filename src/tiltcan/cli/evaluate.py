@@ -77,6 +77,10 @@ def _do_evaluate(args: argparse.Namespace) -> int:
     args.output = args.output[0]
     from rich.console import Console
 
+    from tiltcan.offline.heap import return_freed_memory
+
+    return_freed_memory()  # a long log's read-back frees many blocks on its way to a few arrays
+
     from tiltcan import evalsource
     from tiltcan.cli.progress import track
     from tiltcan.evaluation import score

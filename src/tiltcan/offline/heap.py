@@ -24,14 +24,25 @@ PAD_BYTES = 64 << 20
 MMAP_BYTES = 256 << 20  # a 300 s log's largest arrays are ~40 MB
 
 
+def return_freed_memory() -> bool:
+    """The opposite, for a process that keeps a few large results and frees many blocks on
+    the way (``evaluate``): every block of 128 KiB or more from ``mmap`` and back to the
+    kernel when freed (glibc otherwise raises that threshold after the first such free, and
+    the freed blocks then stay in the heap). False where the C library is not glibc."""
+    return _mallopt(((M_MMAP_THRESHOLD, 128 << 10),))
+
+
 def keep_freed_memory() -> bool:
     """Set glibc's thresholds for this process (and the workers it forks); False where
     the C library is not glibc or refuses them."""
+    return _mallopt(((M_MMAP_THRESHOLD, MMAP_BYTES), (M_TRIM_THRESHOLD, TRIM_BYTES), (M_TOP_PAD, PAD_BYTES)))
+
+
+def _mallopt(settings: tuple[tuple[int, int], ...]) -> bool:
     try:
-        glibc = os.confstr("CS_GNU_LIBC_VERSION")
+        if not os.confstr("CS_GNU_LIBC_VERSION"):
+            return False
     except (ValueError, OSError):
-        glibc = None
-    if not glibc:
         return False
     import ctypes
 
@@ -39,5 +50,4 @@ def keep_freed_memory() -> bool:
         mallopt = ctypes.CDLL(None).mallopt
     except (OSError, AttributeError):
         return False
-    return all(mallopt(param, value) == 1 for param, value in
-               ((M_MMAP_THRESHOLD, MMAP_BYTES), (M_TRIM_THRESHOLD, TRIM_BYTES), (M_TOP_PAD, PAD_BYTES)))
+    return all(mallopt(param, value) == 1 for param, value in settings)
