@@ -92,7 +92,7 @@ def load(
     if truth is None and inputs is None:
         raise LogFormatError(f"output log {log}: give --truth FILE (*.truth.npz) or --inputs IN (a log with PotAngle)")
     reference = load_truth(truth) if truth is not None else _pot(inputs, codec, settings)  # type: ignore[arg-type]
-    got = _arrays(log, codec, settings)
+    got = _arrays(log, codec, settings, lambda chunks: wrap(chunks, f"decoding {log.name} (chunks)"))
     series, bad = got if got is not None else decode_outputs(wrap(read_frames(log), f"decoding {log.name}"), codec,
                                                              ANGLE_SIGNALS)
     name = str(truth) if truth is not None else f"{inputs} (PotAngle)"
@@ -106,7 +106,8 @@ def _table(settings: "Settings"):  # type: ignore[no-untyped-def]
     return load_table().with_ids(wiring(settings).moved)
 
 
-def _arrays(log: Path, codec: Codec, settings: "Settings") -> "tuple[dict[str, Series], int] | None":
+def _arrays(log: Path, codec: Codec, settings: "Settings",
+            wrap: Callable[[Iterator], Iterator]) -> "tuple[dict[str, Series], int] | None":
     """The scored outputs of a candump or BLF log through the chunked numpy readers (the same
     series and E2E count as decode_outputs, in bounded memory); None for other formats."""
     if log.suffix.lower() not in ARRAY_SUFFIXES or not log.is_file():
@@ -115,7 +116,7 @@ def _arrays(log: Path, codec: Codec, settings: "Settings") -> "tuple[dict[str, S
 
     table = _table(settings)
     names = [m.name for m in codec.db.messages if m.senders and m.senders[0] == "TILTCAN"]
-    return output_series(log, [table.message(n) for n in names], frozenset(ANGLE_SIGNALS))
+    return output_series(log, [table.message(n) for n in names], frozenset(ANGLE_SIGNALS), wrap)
 
 
 def _pot(inputs: Path, codec: Codec, settings: "Settings") -> Series:

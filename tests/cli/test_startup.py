@@ -48,7 +48,7 @@ def test_process_resumes_the_collector_once_the_engine_is_imported(monkeypatch, 
 
     seen: list[bool] = []
 
-    def fake_batch(src, dst, settings, progress=None):  # type: ignore[no-untyped-def]
+    def fake_batch(src, dst, settings, progress=None, chunk_frames=None):  # type: ignore[no-untyped-def]
         seen.append(gc.isenabled())
         raise LogFormatError("stop here")
 

@@ -16,6 +16,7 @@ import math
 import logging
 import signal
 import threading
+from itertools import islice
 from pathlib import Path
 from typing import Any, Callable, Iterable
 
@@ -183,7 +184,14 @@ class Daemon:
         return code
 
     def _turn(self) -> None:
-        self._send(self.scheduler.step(self._drain))  # the tick's frames in one sendmmsg (SocketCAN)
+        frames = iter(self.scheduler.step(self._drain))
+        # the tick's own frames in one sendmmsg (SocketCAN), then the rest of the tick taken:
+        # live supervision's slice runs when the last frame has been taken, so after the send
+        n = getattr(self.pipeline, "due_count", None)
+        if n is not None and self.scheduler.ticked:
+            self._send(list(islice(frames, n)))
+        for msg in frames:
+            self._send((msg,))
 
     def _drain(self) -> None:
         """Handle the frames received since the last wake-up, at most

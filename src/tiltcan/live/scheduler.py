@@ -60,6 +60,7 @@ class Scheduler:
         self.busy_s = 0.002
         self.total_ticks = 0
         self.total_overruns = 0
+        self.ticked = False  # the last step ran a tick (its frames are the schedule's tick_iter's)
         self._stats = TickStats()
 
     def next_deadline(self) -> float:
@@ -75,6 +76,7 @@ class Scheduler:
         if now < due:
             return None
         out = self.schedule.tick_iter(now)
+        self.ticked = True
         late = now - due if self.started else 0.0
         self.started = True
         self.total_ticks += 1
@@ -123,6 +125,7 @@ class Scheduler:
         # one clock read per wake-up: the drain and the tick share it
         if drain is not None:
             drain()
+        self.ticked = False  # poll sets it when the deadline had come
         out = self.poll(self.now)
         return out if out is not None else ()
 

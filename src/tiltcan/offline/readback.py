@@ -10,10 +10,11 @@ values), the same values. Memory is the series kept, not the log.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import TYPE_CHECKING, Iterable
+from typing import TYPE_CHECKING, Callable, Iterable, Iterator
 
 import numpy as np
 
+from tiltcan.errors import LogFormatError
 from tiltcan.offline.chunk_io import iter_chunks
 from tiltcan.offline.frames import FrameArrays
 from tiltcan.offline.wirevec import MessageLayout, crc8, raw, scaled
@@ -24,15 +25,6 @@ if TYPE_CHECKING:
 
 CHUNK = 1 << 16
 ARRAY_SUFFIXES = (".log", ".blf")  # the formats with numpy readers; others go through python-can
-
-
-class _Column:
-    """A message's accepted frames: their times and the kept signals' values, in blocks."""
-
-    def __init__(self, signals: tuple["SignalSpec", ...]) -> None:
-        self.signals = signals
-        self.t: list[np.ndarray] = []
-        self.values: dict[str, list[np.ndarray]] = {s.name: [] for s in signals}
 
 
 def _rows(fa: FrameArrays, message: "MessageSpec") -> tuple[np.ndarray, int]:
@@ -49,74 +41,90 @@ def _rows(fa: FrameArrays, message: "MessageSpec") -> tuple[np.ndarray, int]:
     return mine[ok], int(mine.size - ok.sum())
 
 
-def _values(fa: FrameArrays, rows: np.ndarray, signals: Iterable["SignalSpec"]) -> dict[str, np.ndarray]:
-    words = MessageLayout.words(fa.data[rows])
-    return {s.name: np.asarray(scaled(s, raw(s, words)), dtype=np.float64) for s in signals}
-
-
-def output_series(path: Path, messages: Iterable["MessageSpec"], wanted: frozenset[str] | None
+def output_series(path: Path, messages: Iterable["MessageSpec"], wanted: frozenset[str] | None,
+                  wrap: Callable[[Iterator[FrameArrays]], Iterator[FrameArrays]] = lambda chunks: chunks
                   ) -> tuple[dict[str, "Series"], int] | None:
     """decode_outputs over the log at ``path`` for ``messages`` (tiltcan's outputs): SNA as
-    nan, values unchecked; None when a message's layout has no array decoder."""
+    nan, values unchecked; None when a message's layout has no array decoder. Two passes:
+    the first counts each message's accepted frames, the second fills arrays of that size
+    (memory is the series themselves, never a copy of them). ``wrap`` goes round each pass's
+    chunks (a progress bar)."""
     from tiltcan.evaluation import Series
 
-    cols: dict[str, tuple["MessageSpec", _Column]] = {}
+    kept: list[tuple["MessageSpec", tuple["SignalSpec", ...]]] = []
     for m in messages:
         if not MessageLayout(m).vectorised:
             return None
-        cols[m.name] = (m, _Column(tuple(s for s in m.signals if wanted is None or s.name in wanted)))
+        kept.append((m, tuple(s for s in m.signals if wanted is None or s.name in wanted)))
+    counts = [0] * len(kept)
     bad = 0
-    for fa in iter_chunks(path, CHUNK):
-        for m, col in cols.values():
+    for fa in wrap(iter_chunks(path, CHUNK)):
+        for k, (m, _) in enumerate(kept):
             rows, refused = _rows(fa, m)
+            counts[k] += rows.size
             bad += refused
-            if not rows.size or not col.signals:  # E2E-checked and counted, nothing kept
+    t = [np.empty(n) for n in counts]
+    v = [{sig.name: np.empty(n) for sig in signals} for n, (_, signals) in zip(counts, kept)]
+    at = [0] * len(kept)
+    for fa in wrap(iter_chunks(path, CHUNK)):
+        for k, (m, signals) in enumerate(kept):
+            if not signals:
                 continue
-            col.t.append(fa.t[rows])
+            rows, _ = _rows(fa, m)
+            if not rows.size:
+                continue
+            a, b = at[k], at[k] + rows.size
+            if b > counts[k]:
+                raise LogFormatError(f"log {path}: changed while it was read")
+            t[k][a:b] = fa.t[rows]
             e2e = m.e2e_names()
-            for name, v in _values(fa, rows, col.signals).items():
-                spec = next(s for s in col.signals if s.name == name)
-                if name not in e2e and spec.sna is not None:
-                    v = np.where(v == spec.sna, np.nan, v)
-                col.values[name].append(v)
+            words = MessageLayout.words(fa.data[rows])
+            for sig in signals:
+                x = np.asarray(scaled(sig, raw(sig, words)), dtype=np.float64)
+                if sig.name not in e2e and sig.sna is not None:
+                    x[x == sig.sna] = np.nan
+                v[k][sig.name][a:b] = x
+            at[k] = b
     out = {}
-    for m, col in cols.values():  # each block freed once joined: at most one array held twice
-        if not col.t:
-            continue
-        t = _joined(col.t)
-        for name, parts in col.values.items():
-            out[name] = Series(t, _joined(parts))
+    for k, (m, signals) in enumerate(kept):
+        if counts[k] and signals:
+            for sig in signals:
+                out[sig.name] = Series(t[k], v[k][sig.name])
     return out, bad
-
-
-def _joined(blocks: list[np.ndarray]) -> np.ndarray:
-    """The blocks as one array; the list is emptied."""
-    out = np.concatenate(blocks)
-    blocks.clear()
-    return out
 
 
 def pot_series(path: Path, message: "MessageSpec") -> "Series":
     """pot_reference over the log at ``path``: PotAngle of the frames of good shape and CRC
-    whose values are neither SNA nor out of range (``Codec.decode``'s checks)."""
+    whose values are neither SNA nor out of range (``Codec.decode``'s checks); two passes,
+    as :func:`output_series`."""
     from tiltcan.evaluation import Series
 
     e2e = message.e2e_names()
     checked = tuple(s for s in message.signals if s.name not in e2e)
-    pot = next(s for s in message.signals if s.name == "PotAngle")
-    ts, vs = [], []
-    for fa in iter_chunks(path, CHUNK):
+
+    def accepted(fa: FrameArrays) -> tuple[np.ndarray, np.ndarray]:
         rows, _ = _rows(fa, message)
         if not rows.size:
-            continue
-        values = _values(fa, rows, checked)
+            return rows, np.zeros(0)
+        words = MessageLayout.words(fa.data[rows])
         ok = np.ones(rows.size, dtype=bool)
+        pot = np.zeros(0)
         for s in checked:
-            v = values[s.name]
-            ok &= ~((v == s.sna) if s.sna is not None else np.zeros(v.size, dtype=bool))
-            ok &= (s.minimum <= v) & (v <= s.maximum)
-        ts.append(fa.t[rows][ok])
-        vs.append(values[pot.name][ok])
-    if not ts:
-        return Series(np.zeros(0), np.zeros(0))
-    return Series(_joined(ts), _joined(vs))
+            x = np.asarray(scaled(s, raw(s, words)), dtype=np.float64)
+            if s.sna is not None:
+                ok &= x != s.sna
+            ok &= (s.minimum <= x) & (x <= s.maximum)
+            if s.name == "PotAngle":
+                pot = x
+        return rows[ok], pot[ok]
+
+    n = sum(accepted(fa)[0].size for fa in iter_chunks(path, CHUNK))
+    t, v = np.empty(n), np.empty(n)
+    at = 0
+    for fa in iter_chunks(path, CHUNK):
+        rows, pot = accepted(fa)
+        if at + rows.size > n:
+            raise LogFormatError(f"log {path}: changed while it was read")
+        t[at:at + rows.size], v[at:at + rows.size] = fa.t[rows], pot
+        at += rows.size
+    return Series(t[:at], v[:at])

@@ -99,6 +99,7 @@ class Pipeline:
         # Output profiles (tiltcan.profiles): None unless J1939 or CANopen is on, then fed each tick
         self._mount_override: float | None = None  # a CANopen preset (set-zero) or its stored value
         self._send_own = settings.profiles.tiltcan
+        self.due_count = 0  # frames of the last tick before the rest of its work (tick_iter)
         self.profiles = _profiles.build(settings.profiles, self._mount_control(), profile_store)
 
     # -- configuration -----------------------------------------------------------
@@ -294,6 +295,9 @@ class Pipeline:
         slice runs once the caller has taken the last frame (after they are sent)."""
         self.schedule.start(now)
         due = self.schedule.take_due(now)
+        # how many of the frames come before the rest of the tick's work (the live loop sends
+        # them in one call, then takes the rest: live supervision's slice, the profiles' frames)
+        self.due_count = len(due) if self.profiles is None or self._send_own else 0
         if self.profiles is not None:
             return self._with_profiles(due, now)
         if not due:
