@@ -165,11 +165,8 @@ class Pipeline:
             return
         name, state, sink = route
         t = msg.timestamp
-        if not _isfinite(t):
-            self._reject("invalid_frames", f"{name}: timestamp not finite")
+        if not self._stamped(name, t):
             return
-        if self.schedule.started is None:
-            self.schedule.start(t)
         crc_on, counter_on = own_checks(state.settings)
         try:
             decoded = self._decode(msg, True, crc_on)  # shape, then E2E, then values
@@ -199,16 +196,23 @@ class Pipeline:
         counters.inputs_used += 1
         sink(t, decoded.values)
 
+    def _stamped(self, name: str, t: float) -> bool:
+        """An input frame's timestamp is finite (else it is counted invalid); the first such
+        frame starts the output schedule."""
+        if not _isfinite(t):
+            self._reject("invalid_frames", f"{name}: timestamp not finite")
+            return False
+        if self.schedule.started is None:
+            self.schedule.start(t)
+        return True
+
     def _feed_vehicle(self, msg: can.Message, role: VehicleRole) -> None:
         """A frame of a vehicle message the input map names: its checks, then the role's values."""
         name = role.role
         state = self.inputs[name]
         t = msg.timestamp
-        if not _isfinite(t):
-            self._reject("invalid_frames", f"{name}: timestamp not finite")
+        if not self._stamped(name, t):
             return
-        if self.schedule.started is None:
-            self.schedule.start(t)
         if msg.is_remote_frame:
             self._reject("invalid_frames", f"{name}: remote frame")
             return
