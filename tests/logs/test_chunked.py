@@ -83,6 +83,21 @@ def test_blf_of_another_shape_midway_continues_with_python_can(tmp_path: Path, m
     assert stream == whole == chunks
 
 
+def test_the_first_input_frame_last_in_the_log_is_flushed(tmp_path: Path) -> None:
+    """Foreign frames, then one input frame at the very end: the stream's flush ticks once at
+    its time (no later frame releases it); the chunked run flushes it with its last chunk."""
+    frames = [can.Message(timestamp=0.001 * i, arbitration_id=0x555, is_extended_id=False, data=b"\x00")
+              for i in range(50)]
+    sensors = [f for f in iter_frames(simulate("sigmoid", seconds=0.2, seed=3)) if f.arbitration_id == 0x100]
+    last = sensors[0]
+    frames.append(can.Message(timestamp=0.05, arbitration_id=last.arbitration_id, is_extended_id=False,
+                              data=last.data))
+    src = _write(frames, tmp_path / "in.log")
+    stream, whole, chunks = _three(src, tmp_path, 7)
+    assert stream == whole == chunks
+    assert stream.count(b"\n") >= 1  # the flushed tick's frames
+
+
 def test_chunks_of_one_frame(tmp_path: Path) -> None:
     frames = [f for f in _mangled(3) if f.timestamp < 1.6]
     src = _write(frames, tmp_path / "in.log")
@@ -164,7 +179,7 @@ def _dropping(piece: str, monkeypatch: pytest.MonkeyPatch) -> None:
     """Make run_chunk forget ``piece`` at every chunk boundary."""
     original = chunked.run_chunk
 
-    def forgetful(fa, plan, ticks, carry, settings):  # type: ignore[no-untyped-def]
+    def forgetful(fa, plan, ticks, carry, settings, last=False):  # type: ignore[no-untyped-def]
         if ticks.offset:  # not the first chunk
             if piece == "estimators":
                 carry.bank = EstimatorBank(settings.estimation)
@@ -182,7 +197,7 @@ def _dropping(piece: str, monkeypatch: pytest.MonkeyPatch) -> None:
                 carry.initialised = False
             elif piece == "asin latch":
                 carry.asin_at_last_diag = carry.asin_total = 0
-        return original(fa, plan, ticks, carry, settings)
+        return original(fa, plan, ticks, carry, settings, last)
 
     monkeypatch.setattr(chunked, "run_chunk", forgetful)
 

@@ -33,73 +33,20 @@ from tiltcan.estimation import EstimatorBank
 from tiltcan.estimation.batch.adaptive import applies, run_kernel
 from tiltcan.logs.report import ProcessReport
 from tiltcan.offline.chunk_io import OutputAppender, iter_chunks
-from tiltcan.offline.engine import (
-    _F, MAX_OUTPUT_FRAMES, Outputs, _Context, _encode, _status, _sum_before,
-)
+from tiltcan.offline.engine import _F, Outputs, _Context, _encode, _status, _sum_before, turn_codes
 from tiltcan.offline.estimates import FIELDS, _Events
 from tiltcan.offline.frames import FrameArrays
 from tiltcan.offline.inputs import run_inputs
 from tiltcan.offline.plan import BatchPlan
 from tiltcan.pipeline.inputs import DEADLINE_PERIODS, INPUT_MESSAGE
-from tiltcan.pipeline.turn import ACTIVE, NO_INPUTS, OFF
+from tiltcan.offline.ticks import TickSchedule
+from tiltcan.pipeline.turn import OFF
 from tiltcan.wire.contract import TILT_STATUS
 
 if TYPE_CHECKING:
     from tiltcan.config import Settings
 
 CHUNK_FRAMES = 65_536  # frames per chunk: ~25 s of a 2,600 frames/s log, ~20 MB of arrays
-
-
-class _Ticks:
-    """The output schedule across chunks (engine.ticks, one chunk at a time)."""
-
-    def __init__(self, plan: BatchPlan) -> None:
-        slots = plan.schedule.slots
-        self.periods = [s.period for s in slots]
-        prio = plan.schedule.priority
-        rank = {name: r for r, name in enumerate(sorted(s.name for s in slots))}
-        self.keys_p = np.array([prio.get(s.name, 0) for s in slots])
-        self.keys_n = np.array([rank[s.name] for s in slots])
-        self.t0: float | None = None
-        self.running = -math.inf  # max timestamp of the frames after the first input frame, so far
-        self.n_ticks = 0
-        self.offset = 0  # file position of the chunk's first frame
-
-    def chunk(self, t: np.ndarray, begin: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(tick times, chunk position each is taken before, rows (global tick, slot)) of the
-        ticks due within this chunk's frames from position ``begin`` on (after the anchor)."""
-        empty = np.zeros(0, dtype=np.int64)
-        after = t[begin:]
-        if self.t0 is None or not after.size:
-            return np.zeros(0), empty, np.zeros((0, 2), dtype=np.int64)
-        t0 = self.t0
-        running = np.maximum.accumulate(np.concatenate(([self.running], np.where(np.isnan(after), -np.inf, after))))
-        lo, hi = running[0], running[-1]
-        self.running = float(hi)
-        rows = sum((hi - t0) / p for p in self.periods)
-        if rows > MAX_OUTPUT_FRAMES:
-            late = self.offset + begin + int(np.argmax(running[1:] >= hi))
-            raise LogFormatError(f"frame {late} is stamped {hi - t0:.0f} s after the first input "
-                                 f"frame ({rows:.3g} output frames): timestamps from another clock? split the log")
-        due, slot_of = [], []
-        for i, p in enumerate(self.periods):
-            k0 = max(0, int(np.floor((lo - t0) / p)) - 1) if math.isfinite(lo) else 0
-            k = np.arange(k0, int(np.floor((hi - t0) / p)) + 2)
-            d = t0 + k * p  # Slot.due: anchor + k * period, as engine.ticks computes it
-            d = d[(d > lo) & (d <= hi)]
-            due.append(d)
-            slot_of.append(np.full(d.size, i))
-        d = np.concatenate(due)
-        s = np.concatenate(slot_of)
-        order = np.lexsort((self.keys_n[s], self.keys_p[s], d))
-        d, s = d[order], s[order]
-        first = np.ones(d.size, dtype=bool)
-        first[1:] = d[1:] != d[:-1]
-        tick_t, local = d[first], np.cumsum(first) - 1
-        fed = np.searchsorted(running[1:], tick_t, side="left") + begin
-        rows_out = np.stack([local + self.n_ticks, s], axis=1)
-        self.n_ticks += int(tick_t.size)
-        return tick_t, fed, rows_out
 
 
 class _Carry:
@@ -184,8 +131,10 @@ def _estimates(carry: _Carry, ev: _Events, fed_before: np.ndarray) -> tuple[np.n
 _ADAPTIVE = FIELDS.index("adaptive")
 
 
-def run_chunk(fa: FrameArrays, plan: BatchPlan, ticks: _Ticks, carry: _Carry, settings: "Settings") -> Outputs:
-    """One chunk's output frames (engine.run_arrays with the state carried in ``ticks`` and ``carry``)."""
+def run_chunk(fa: FrameArrays, plan: BatchPlan, ticks: TickSchedule, carry: _Carry, settings: "Settings",
+              last: bool = False) -> Outputs:
+    """One chunk's output frames (engine.run_arrays with the state carried in ``ticks`` and
+    ``carry``); ``last``: it ends the log (the ticks due up to its last timestamp are flushed)."""
     inputs = run_inputs(fa, plan)
     for k, v in inputs.reasons.items():
         carry.reasons[k] = carry.reasons.get(k, 0) + v
@@ -193,7 +142,7 @@ def run_chunk(fa: FrameArrays, plan: BatchPlan, ticks: _Ticks, carry: _Carry, se
     if ticks.t0 is None and inputs.start is not None:
         ticks.t0 = carry.started = float(fa.t[inputs.start])
         begin = inputs.start + 1
-    tick_t, fed, rows = ticks.chunk(fa.t, begin)
+    tick_t, fed, rows = ticks.take(fa.t, begin, flush=float(fa.t[-1]) if last and len(fa) else None)
     ticks.offset += len(fa)
     n = tick_t.size
     ev = _Events(inputs.streams, vehicle=carry.vehicle)
@@ -233,16 +182,11 @@ def run_chunk(fa: FrameArrays, plan: BatchPlan, ticks: _Ticks, carry: _Carry, se
 
 
 def _turn_codes(settings: "Settings", turn: np.ndarray, missing: dict) -> tuple[np.ndarray, np.ndarray]:
-    """pipeline.turn.turn_state per tick from the bank's compensator as each tick saw it."""
+    """engine.turn_codes from the bank's compensator as each tick saw it (made, active, speed)."""
     n = turn.shape[0]
     if not settings.estimation.turn.on or not n:
         return np.full(n, OFF, dtype=np.int64), np.zeros(n, dtype=bool)
-    made, active, speed = turn[:, 0] > 0, turn[:, 1] > 0, turn[:, 2]
-    on = active & ~missing["speed"] & ~missing["yaw"]
-    code = np.where(~made, OFF, np.where(on, ACTIVE, NO_INPUTS))
-    with np.errstate(invalid="ignore"):
-        moving = ~(speed <= settings.estimation.turn.moving_speed)
-    return code, made & ~on & moving
+    return turn_codes(settings.estimation.turn.moving_speed, turn[:, 0] > 0, turn[:, 1] > 0, turn[:, 2], missing)
 
 
 def _latch(carry: _Carry, plan: BatchPlan, rows: np.ndarray, asin: np.ndarray) -> np.ndarray:
@@ -269,16 +213,16 @@ def process_log_chunked(source: Path | str, target: Path | str, settings: "Setti
         raise LogFormatError(f"chunk size {chunk_frames}: must be at least one frame")
     writer = OutputAppender(target)
     plan = BatchPlan(settings)
-    ticks, carry = _Ticks(plan), _Carry(plan, settings)
+    ticks, carry = TickSchedule(plan), _Carry(plan, settings)
     frames_in = frames_out = 0
     first_time = last_time = math.nan
     channel: object = None
     try:
-        for fa in iter_chunks(source, chunk_frames):
+        for fa, last in _with_last(iter_chunks(source, chunk_frames)):
             if not frames_in:
                 channel, first_time = fa.first_channel, float(fa.t[0])
             try:
-                out = run_chunk(fa, plan, ticks, carry, settings)
+                out = run_chunk(fa, plan, ticks, carry, settings, last)
             except LogFormatError as exc:
                 raise LogFormatError(f"input log {source}: {exc}") from exc
             writer.append(out, channel)
@@ -304,12 +248,21 @@ def process_log_chunked(source: Path | str, target: Path | str, settings: "Setti
     return report
 
 
+def _with_last(chunks: Iterator[FrameArrays]) -> Iterator[tuple[FrameArrays, bool]]:
+    """Each chunk, and whether it is the log's last (one chunk read ahead)."""
+    held = next(chunks, None)
+    while held is not None:
+        following = next(chunks, None)
+        yield held, following is None
+        held = following
+
+
 def run_chunks(chunks: Iterable[FrameArrays], settings: "Settings") -> Outputs:
     """The output frames of ``chunks`` (one log cut anywhere), joined: what
     :func:`process_log_chunked` writes, in memory (tests place the boundaries with it)."""
     plan = BatchPlan(settings)
-    ticks, carry = _Ticks(plan), _Carry(plan, settings)
-    outs = [run_chunk(fa, plan, ticks, carry, settings) for fa in chunks]
+    ticks, carry = TickSchedule(plan), _Carry(plan, settings)
+    outs = [run_chunk(fa, plan, ticks, carry, settings, last) for fa, last in _with_last(iter(chunks))]
     if not outs:
         return Outputs(np.zeros(0), np.zeros(0, dtype=np.int64), np.zeros((0, 8), dtype=np.uint8))
     return Outputs(np.concatenate([o.t for o in outs]), np.concatenate([o.fid for o in outs]),

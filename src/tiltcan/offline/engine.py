@@ -22,6 +22,7 @@ from tiltcan.offline.frames import FrameArrays
 from tiltcan.offline.inputs import InputResult, run_inputs
 from tiltcan.offline.readers import read_arrays
 from tiltcan.offline.plan import BatchPlan
+from tiltcan.offline.ticks import TickSchedule, TooManyOutputs
 from tiltcan.offline.turn import TurnTrace, turn_pass
 from tiltcan.pipeline.turn import ACTIVE, NO_INPUTS, OFF
 from tiltcan.offline.wirevec import MessageLayout, clamp, crc8
@@ -34,11 +35,6 @@ if TYPE_CHECKING:
 
 _F = {name: i for i, name in enumerate(FIELDS)}
 _COUNTER_MODULO = 15
-MAX_OUTPUT_FRAMES = 50_000_000  # about 46 h of outputs at the default cycle times
-
-
-class _TooLong(LogFormatError):
-    """The log's timestamps span more output frames than one run should make."""
 
 
 @dataclass
@@ -52,46 +48,10 @@ class Outputs:
 
 def ticks(pipe: BatchPlan, fa: FrameArrays, start: int | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(tick time, frames fed before it) per tick, and per output row (tick, slot), in order."""
-    empty = np.zeros(0, dtype=np.int64)
-    if start is None:
-        return np.zeros(0), empty, np.zeros((0, 2), dtype=np.int64)
-    t = fa.t
-    t0 = float(t[start])
-    after = np.where(np.isnan(t[start + 1:]), -np.inf, t[start + 1:])
-    running = np.maximum.accumulate(after) if after.size else after
-    horizon = max(t0, float(running[-1])) if running.size else t0
-    slots = pipe.schedule.slots
-    prio = pipe.schedule.priority
-    rows = sum((horizon - t0) / s.period for s in slots)
-    if rows > MAX_OUTPUT_FRAMES:
-        late = start + 1 + int(np.argmax(running >= horizon))
-        raise _TooLong(f"frame {late} is stamped {horizon - t0:.0f} s after the first input "
-                             f"frame ({rows:.3g} output frames): timestamps from another clock? split the log")
-    rank = {name: r for r, name in enumerate(sorted(s.name for s in slots))}
-    due, slot_of = [], []
-    for i, slot in enumerate(slots):
-        k = np.arange(int(np.floor((horizon - t0) / slot.period)) + 2)
-        d = t0 + k * slot.period  # Slot.due: anchor + k * period
-        d = d[d <= horizon]
-        due.append(d)
-        slot_of.append(np.full(d.size, i))
-    d = np.concatenate(due)
-    s = np.concatenate(slot_of)
-    keys_p = np.array([prio.get(slots[i].name, 0) for i in range(len(slots))])[s]
-    keys_n = np.array([rank[slots[i].name] for i in range(len(slots))])[s]
-    order = np.lexsort((keys_n, keys_p, d))
-    d, s = d[order], s[order]
-    first = np.ones(d.size, dtype=bool)  # d is sorted: np.unique without sorting it again
-    first[1:] = d[1:] != d[:-1]
-    tick_t, tick_of_row = d[first], np.cumsum(first) - 1
-    fed = np.searchsorted(running, tick_t, side="left") + start + 1
-    last = t[-1]
-    keep_tick = (fed < len(t)) | (tick_t <= last)  # the rest are neither reached nor flushed
-    fed = np.minimum(fed, len(t))
-    n_keep = int(keep_tick.sum())  # ticks are in time order: the kept ones come first
-    rows = np.stack([tick_of_row, s], axis=1)
-    rows = rows[tick_of_row < n_keep]
-    return tick_t[:n_keep], fed[:n_keep], rows
+    schedule = TickSchedule(pipe)
+    if start is not None:
+        schedule.t0 = float(fa.t[start])
+    return schedule.take(fa.t, start + 1 if start is not None else len(fa), flush=float(fa.t[-1]) if len(fa) else None)
 
 
 def _at(stream_index: np.ndarray, fed: np.ndarray) -> np.ndarray:
@@ -145,7 +105,13 @@ def _turn_state(moving_speed: float, turn: TurnTrace | None, fed: np.ndarray,
     """pipeline.turn.turn_state per tick: (DiagTurnCompensation, TiltStatus must say DEGRADED)."""
     if turn is None:
         return np.full(fed.size, OFF, dtype=np.int64), np.zeros(fed.size, dtype=bool)
-    made, active, speed = turn.after(fed)
+    return turn_codes(moving_speed, *turn.after(fed), missing)
+
+
+def turn_codes(moving_speed: float, made: np.ndarray, active: np.ndarray, speed: np.ndarray,
+               missing: dict) -> tuple[np.ndarray, np.ndarray]:
+    """pipeline.turn.turn_state per tick from the compensator's state at each (made yet,
+    active, last speed): (DiagTurnCompensation, TiltStatus must say DEGRADED)."""
     on = active & ~missing["speed"] & ~missing["yaw"]
     code = np.where(~made, OFF, np.where(on, ACTIVE, NO_INPUTS))
     with np.errstate(invalid="ignore"):
@@ -377,7 +343,7 @@ def process_log_batch(source: Path | str, target: Path | str, settings: "Setting
     pipe = BatchPlan(settings)
     try:
         out, inputs = run_arrays(fa, settings, pipe)
-    except _TooLong as exc:
+    except TooManyOutputs as exc:
         raise LogFormatError(f"input log {source}: {exc}") from exc
     step(1)
     writer.write(out, fa.first_channel)
