@@ -26,6 +26,7 @@ from tiltcan.live.load import SHED_HOLD_S
 from . import frames as fr
 from .canenv import JobResult
 from .floor import Floor
+from .hostcpu import CpuSampler
 
 TILTCAN = Path(sys.executable).parent / "tiltcan"
 EST, DIAG_C = 0x200, 0x222
@@ -41,11 +42,12 @@ class LoadRun:
     job: JobResult
     rec: list
     ev: dict[str, float]
+    cpu: CpuSampler | None = None  # the guest's CPU read from the host over the run
 
     @classmethod
-    def read(cls, job: JobResult) -> "LoadRun":
+    def read(cls, job: JobResult, cpu: CpuSampler | None = None) -> "LoadRun":
         ev = {ln.split()[0]: float(ln.split()[1]) for ln in job.text("events.txt").splitlines()}
-        return cls(job, fr.read_log(job.dir / "rec.log"), ev)
+        return cls(job, fr.read_log(job.dir / "rec.log"), ev, cpu)
 
     def times(self, can_id: int, t0: float, t1: float) -> np.ndarray:
         return np.array([f.t for f in self.rec if f.can_id == can_id and t0 <= f.t <= t1])

@@ -5,15 +5,14 @@ One daemon start (imports in the UML guest take tens of seconds), then in turn:
 three replays of three sensors at 500 Hz each (8 s) beside the guest's own timing floor
 (`cangen -g 10` at SCHED_FIFO 20, tests/vcan/floor.py); one replay under `strace -c`;
 two replays with a 3 s flood (`cangen -g 0`, as fast as the guest's one CPU goes) on the
-PotAngle input ID; three replays with TiltEstimate every 7 ms and a candump beside, for
-CPU. Every phase is marked on candump's clock in events.txt.
+PotAngle input ID; three rounds of a replay with the daemon running, stopped, and stopped
+beside a second candump, for CPU. Every phase is marked on candump's clock in events.txt.
 """
 
 from __future__ import annotations
 
 import math
 import re
-import statistics
 import subprocess
 
 import numpy as np
@@ -21,6 +20,7 @@ import pytest
 
 from . import frames as fr
 from .floor import FLOOR_ID
+from .hostcpu import sampler_for
 from .load_verdicts import (DIAG_C, EST, OVERLOADED_DIAG_FRAMES, SENSORS, TICK_WINDOW_S, TILTCAN, LoadRun,
                             counter_gap_times, flood_verdict, on_time, sensors_fresh)
 from .scripts import COMMON
@@ -41,10 +41,8 @@ ATTEMPTS = 3
 # a replay's ~800 ticks is far more than the 20-30 the tests need; under
 # benchmarks/stall_host.py 0.33-0.48 per replay, 0.55-0.71 per flood; CI's worst: 0.02)
 JUDGEABLE = 0.25
-# CPU replays: the three in which the floor shows the fewest stalls count (a stall is charged
-# in whole jiffies to whoever runs when the guest resumes, and the daemon's overdue tick runs
-# first then: with another test run busy on this VM, 372-426 ticks against 246-259 quiet)
-CPU_RUNS = 5
+# CPU: rounds of (daemon running, stopped, stopped with a second candump), each a replay
+CPU_RUNS = 3
 SECONDS = 8.0
 
 SCRIPT = r"""
@@ -54,7 +52,6 @@ D={data}
 DAEMON_PRIO="chrt -f 10"
 # outputs, the three sensor IDs and the floor's ID: the flood on 0x103 never loads the recorder
 rec() {{ $REC_PRIO candump $REC_BUF -L "$CAN,200:780,100:7FE,102:7FF,{floor:X}:7FF" >> "$RECDIR/rec.log" 2>> "$JOB/candump.err" & REC=$!; wait_socket $REC; }}
-ticks() {{ awk '{{print $14 + $15}}' /proc/$1/stat; }}
 cp "$D/base.toml" "$RECDIR/tiltcan.toml"
 start_daemon --config "$RECDIR/tiltcan.toml"
 rec
@@ -99,27 +96,26 @@ for k in $(seq {floods}); do
   frames_of 200 20 5
 done
 
-# CPU against candump's (guest /proc, utime + stime), with TiltEstimate every 7 ms: the guest
-# charges CPU by whole 10 ms jiffies, so a loop on a 10 ms grid is charged by the phase of
-# its ticks against the jiffy (the same replay: 0.11 to 4.6 s); on a 7 ms grid its ticks
-# sweep every phase (a loop busy 2 ms of each 7 was charged 1.40-1.46 s for 1.23-1.30 s of
-# wall time, where on 10 ms 0.00 and 0.92 s). 7 ms is also more work than 10. (schedstat's
-# runtime is no finer here: UML's sched_clock counts jiffies, and it gave the daemon 0.)
-cp "$D/cpu.toml" "$RECDIR/tiltcan.toml"; kill -HUP $DAEMON
-frames_of 200 50 5
+# CPU from outside the guest (tests/vcan/hostcpu.py), in rounds of the same replay: the
+# daemon running beside one candump; the daemon stopped (SIGSTOP) beside one candump; stopped
+# beside two. The guest cannot measure it: UML charges whole 10 ms jiffies to whoever runs at
+# the tick, and a loop woken by timers is charged by its phase against the tick, fixed for a
+# whole boot (the same replay: 0-4 jiffies in two boots, 319-455 in two others; candump 68-165).
 for run in $(seq {cpu_runs}); do
-  candump $REC_BUF "$CAN,100:7FC" > /dev/null & CD=$!   # the reference for the daemon's CPU
-  wait_socket $CD
-  chrt -f 20 cangen "$CAN" -I {floor:X} -L 8 -g 10 -n {floor_n} & FL=$!   # tests/vcan/floor.py
-  d0=$(ticks $DAEMON); c0=$(ticks $CD)
-  mark cpu_play$run
-  canplayer -I "$D/replay.log" "$CAN=vcan0"
-  mark cpu_played$run
-  d1=$(ticks $DAEMON); c1=$(ticks $CD)
-  wait $FL || true
-  kill $CD; wait $CD 2>/dev/null || true
-  echo "$run $((d1 - d0)) $((c1 - c0))" >> "$JOB/cpu.txt"
+  for phase in running 1 2; do
+    if [ $phase = running ]; then kill -CONT $DAEMON; frames_of 200 50 5; sleep 1; else kill -STOP $DAEMON; fi
+    n=$phase; [ $phase = running ] && n=1
+    CDS=""
+    for i in $(seq $n); do candump "$CAN,100:7FC" > /dev/null & CDS="$CDS $!"; wait_socket $!; done
+    chrt -f 20 cangen "$CAN" -I {floor:X} -L 8 -g 10 -n {floor_n} & FL=$!   # tests/vcan/floor.py
+    mark cpu_play${{phase}}_$run
+    canplayer -I "$D/replay.log" "$CAN=vcan0"
+    mark cpu_played${{phase}}_$run
+    wait $FL || true
+    kill $CDS; wait $CDS 2>/dev/null || true
+  done
 done
+kill -CONT $DAEMON
 frames_of 200 20 5
 rec_stop
 sigterm_daemon
@@ -145,15 +141,14 @@ def load_runs(can_env, shared) -> list[LoadRun]:
     fr.write_log(shared / "static.log", fr.nominal_sensors(db, 10.0, tilt_deg=5.0, rates=rates))
     base = (fr.REPO / "config" / "tiltcan.toml").read_text()
     (shared / "base.toml").write_text(base)
-    (shared / "cpu.toml").write_text(base.replace("estimate_cycle_ms = 0", "estimate_cycle_ms = 7"))
-    assert (shared / "cpu.toml").read_text() != base
     script = SCRIPT.format(data=shared, floor=FLOOR_ID, runs=RUNS, flood=FLOOD_ID, floods=FLOODS, cpu_runs=CPU_RUNS,
                            floor_n=int(SECONDS * 100) - 20)
     runs: list[LoadRun] = []
     for attempt in range(1, ATTEMPTS + 1):
-        job = can_env.run(COMMON + script, timeout=900, name=f"load{attempt}")
+        with sampler_for(can_env) as cpu:
+            job = can_env.run(COMMON + script, timeout=900, name=f"load{attempt}")
         job.check()
-        run = LoadRun.read(job)
+        run = LoadRun.read(job, cpu)
         runs.append(run)
         replays = [run.judged_share(run.ev[f"play{r}"] + 0.2, run.ev[f"played{r}"], _replay_floor(run, r))
                    for r in range(1, RUNS + 1)]
@@ -267,27 +262,24 @@ def test_live_tilt_matches_tiltcan_process(load_runs):
 
 
 def test_daemon_cpu_at_most_twice_candumps(load_runs):
-    """The daemon's CPU over a replay at 1,500 frames/s at most twice candump's over the same
-    replay, median of three (issue 11), read from the guest's /proc with TiltEstimate every
-    7 ms (see the script: on the 10 ms grid the guest's jiffy accounting charges the loop by
-    its phase, not by its work); the three of the CPU replays (CPU_RUNS per run) with the
-    fewest stalls (a stall is charged in whole jiffies to whoever runs when it ends)."""
-    rows = []
-    for a, run in enumerate(load_runs, 1):
-        lines = run.job.text("cpu.txt").splitlines()
-        assert len(lines) == CPU_RUNS
-        for ln in lines:
-            r, daemon, candump = (int(x) for x in ln.split())
-            floor = run.floor(f"cpu_play{r}", f"cpu_played{r}")
-            stalled = floor.stalled_s(run.ev[f"cpu_play{r}"] + 0.3, run.ev[f"cpu_played{r}"] - 0.3)
-            rows.append((f"attempt {a} replay {r}", daemon, candump, round(float(stalled), 2)))
-    kept = sorted(rows, key=lambda row: row[3])[:3]
-    daemon = statistics.median(row[1] for row in kept)
-    candump = statistics.median(row[2] for row in kept)
-    print(f"CPU ticks (1/100 s) over {SECONDS:.0f} s replays, TiltEstimate every 7 ms: (replay, daemon, "
-          f"candump, stalled s) {rows}; kept {[row[0] for row in kept]}")
-    # the daemon is charged something: a reading of 0 is no measurement (schedstat gave that)
-    assert candump > 0 and 0 < daemon <= 2 * candump, (daemon, candump)
+    """The daemon's CPU over a replay at 1,500 frames/s at most twice candump's (issue 11),
+    each measured from outside the guest (tests/vcan/hostcpu.py: the host sees each guest
+    process and UML's kernel in nanoseconds) as a difference between rounds of the same
+    replay: daemon = (running, one candump) - (stopped, one candump); candump = (stopped, two
+    candumps) - (stopped, one). The host's contention only adds CPU, so each phase's least
+    over the rounds of every run counts."""
+    phase: dict[str, list[float]] = {"running": [], "1": [], "2": []}
+    for run in load_runs:
+        for p, values in phase.items():
+            values += [run.cpu.between(run.ev[f"cpu_play{p}_{r}"], run.ev[f"cpu_played{p}_{r}"])
+                       for r in range(1, CPU_RUNS + 1)]
+    daemon = min(phase["running"]) - min(phase["1"])
+    candump = min(phase["2"]) - min(phase["1"])
+    print(f"guest CPU (host s) over {SECONDS:.0f} s replays: " + "; ".join(
+        f"{k} {', '.join(f'{x:.2f}' for x in v)}" for k, v in phase.items())
+        + f" -> daemon {daemon:.2f} s, candump {candump:.2f} s")
+    # candump is charged something: a difference of 0 is no measurement
+    assert candump > 0.05 and daemon <= 2 * candump, (daemon, candump, phase)
 
 
 def _strace_calls(text: str) -> int:
