@@ -8,13 +8,18 @@
   crossings of its mean), so it needs no knowledge of how the sweep was made.
 
 Each figure is written as PNG (and SVG with ``svg=True``). Matplotlib runs headless (Agg).
+
+Two steps, so that a long log's series are gone before matplotlib is imported:
+:func:`prepare` reduces an evaluation to what its figures draw (:class:`FigureSet`: each
+line of up to MAX_POINTS points, or its min/max band), :func:`write` draws that.
 """
 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Sequence
+from typing import TYPE_CHECKING, Sequence, Union
 
 import numpy as np
 
@@ -75,14 +80,33 @@ def envelope(t: np.ndarray, v: np.ndarray, buckets: int = BUCKETS) -> tuple[np.n
     return 0.5 * (t[first] + t[last]), lo, hi
 
 
-def draw(ax, t: np.ndarray, v: np.ndarray, t0: float = 0.0, **style: object) -> None:  # type: ignore[no-untyped-def]
-    """``ax.plot`` of (t - t0, v) for up to MAX_POINTS points; a longer line as its min/max band."""
+@dataclass(frozen=True)
+class Band:
+    """A line too long to draw point by point, as its :func:`envelope`."""
+
+    t: np.ndarray
+    lo: np.ndarray
+    hi: np.ndarray
+
+
+Line = Union[tuple[np.ndarray, np.ndarray], Band]  # (t, v) of up to MAX_POINTS points, or a band
+
+
+def reduced(t: np.ndarray, v: np.ndarray) -> Line:
+    """What :func:`draw` draws of (t, v): a copy of up to MAX_POINTS points, else its min/max band."""
     if t.size <= MAX_POINTS:
-        ax.plot(t - t0, v, **style)
+        return t.copy(), v.copy()
+    return Band(*envelope(t, v))
+
+
+def draw(ax, line: Line, t0: float = 0.0, **style: object) -> None:  # type: ignore[no-untyped-def]
+    """``ax.plot`` of a line (times less ``t0``), or ``fill_between`` of its band."""
+    if isinstance(line, Band):
+        ax.fill_between(line.t - t0, line.lo, line.hi, color=style.get("color"), label=style.get("label"),
+                        linewidth=0.6, edgecolor=style.get("color"))
         return
-    tb, lo, hi = envelope(t, v)
-    ax.fill_between(tb - t0, lo, hi, color=style.get("color"), label=style.get("label"), linewidth=0.6,
-                    edgecolor=style.get("color"))
+    t, v = line
+    ax.plot(t - t0, v, **style)
 
 
 def _span(s: Series, reference: Series, settle_s: float) -> np.ndarray:
@@ -100,32 +124,48 @@ def _spanned(s: Series, reference: Series, settle_s: float) -> tuple[np.ndarray,
     return s.t[keep], s.value[keep]
 
 
-def estimator_figure(plt: "ModuleType", name: str, s: Series, reference: Series, ref_label: str,
-                     score: Score | None, settle_s: float, title: str) -> "Figure":
-    """Angle vs reference (top) and error vs time (bottom) of one signal."""
+@dataclass(frozen=True)
+class EstimatorPlot:
+    """What ``estimator-<name>.png`` draws."""
+
+    name: str
+    reference: Line
+    estimate: Line
+    error: Line
+    error_lim: float | None  # the error axis' half-height (None: matplotlib's)
+    stats: str
+
+
+def estimator_plot(name: str, s: Series, reference: Series, score: Score | None, settle_s: float) -> EstimatorPlot:
+    """Angle vs reference and error vs time of one signal, reduced for drawing."""
     t, v = _spanned(s, reference, settle_s)
     ref_from = int(np.searchsorted(reference.t, reference.t[0] + settle_s, side="left"))
     err = np.interp(t, reference.t, reference.value)
     np.subtract(v, err, out=err)
-    t0 = reference.t[0]
+    finite = err[np.isfinite(err)]
+    lim = max(0.5, float(np.percentile(np.abs(finite), 99.5)) * 1.3) if finite.size else None
+    stats = f"RMS {score.rms:.3f} deg, max {score.max_abs:.3f} deg" if score and score.samples else "no values"
+    return EstimatorPlot(name, reduced(reference.t[ref_from:], reference.value[ref_from:]), reduced(t, v),
+                         reduced(t, err), lim, stats)
+
+
+def estimator_figure(plt: "ModuleType", e: EstimatorPlot, t0: float, ref_label: str, title: str) -> "Figure":
+    """Angle vs reference (top) and error vs time (bottom) of one signal."""
     fig, (top, bottom) = plt.subplots(2, 1, figsize=(11, 7), sharex=True, height_ratios=(3, 2))
-    colour = COLOURS.get(name, "#1f77b4")
-    draw(top, reference.t[ref_from:], reference.value[ref_from:], t0, color="black", lw=2.2, label=ref_label)
-    draw(top, t, v, t0, color=colour, lw=1.1, label=name)
+    colour = COLOURS.get(e.name, "#1f77b4")
+    draw(top, e.reference, t0, color="black", lw=2.2, label=ref_label)
+    draw(top, e.estimate, t0, color=colour, lw=1.1, label=e.name)
     top.set_ylabel("tilt angle, deg")
     top.legend(loc="best")
     top.grid(True, alpha=0.3)
-    stats = f"RMS {score.rms:.3f} deg, max {score.max_abs:.3f} deg" if score and score.samples else "no values"
-    top.set_title(f"{name}: {title} ({stats})")
-    draw(bottom, t, err, t0, color=colour, lw=1.0)
+    top.set_title(f"{e.name}: {title} ({e.stats})")
+    draw(bottom, e.error, t0, color=colour, lw=1.0)
     bottom.axhline(0.0, color="black", lw=0.8)
     bottom.set_ylabel("error, deg")
     bottom.set_xlabel("time, s")
     bottom.grid(True, alpha=0.3)
-    finite = err[np.isfinite(err)]
-    if finite.size:
-        lim = max(0.5, float(np.percentile(np.abs(finite), 99.5)) * 1.3)
-        bottom.set_ylim(-lim, lim)
+    if e.error_lim is not None:
+        bottom.set_ylim(-e.error_lim, e.error_lim)
     fig.tight_layout()
     return fig
 
@@ -187,13 +227,10 @@ def sweep_errors(s: Series, reference: Series, crossings: np.ndarray) -> np.ndar
     return out
 
 
-def sweep_figure(plt: "ModuleType", series: dict[str, Series], reference: Series, names: Sequence[str],
-                 settle_s: float, title: str) -> "Figure":
-    tc, f = cycles(reference, reference.t[0] + settle_s)
+def sweep_figure(plt: "ModuleType", frequency: np.ndarray, errors: dict[str, np.ndarray], title: str) -> "Figure":
     fig, ax = plt.subplots(figsize=(11, 6))
-    for name in names:
-        e = sweep_errors(series[name], reference, tc)
-        ax.plot(f, e, marker="o", ms=4, lw=1.4, color=COLOURS.get(name), ls=STYLES.get(name, "-"), label=name)
+    for name, e in errors.items():
+        ax.plot(frequency, e, marker="o", ms=4, lw=1.4, color=COLOURS.get(name), ls=STYLES.get(name, "-"), label=name)
     ax.set_xlabel("frequency of the reference's cycle, Hz")
     ax.set_ylabel("RMS error over the cycle, deg")
     ax.set_yscale("log")
@@ -204,28 +241,56 @@ def sweep_figure(plt: "ModuleType", series: dict[str, Series], reference: Series
     return fig
 
 
-def evaluation_figures(ev: "Evaluated", scores: Sequence[Score], out_dir: Path, *, svg: bool = False,
-                       settle_s: float = 1.0, title: str = "") -> list[Path]:
-    """Every figure of one evaluation into ``out_dir`` (created); returns the files written."""
+@dataclass(frozen=True)
+class FigureSet:
+    """Every figure of one evaluation, reduced to what is drawn (no series of the log's length)."""
+
+    title: str
+    ref_label: str
+    t0: float  # the reference's first time: the figures' time axis starts there
+    scores: Sequence[Score]
+    estimators: list[EstimatorPlot] = field(default_factory=list)
+    sweep: tuple[np.ndarray, dict[str, np.ndarray]] | None = None  # cycle frequencies, RMS error per cycle
+
+
+def prepare(ev: "Evaluated", scores: Sequence[Score], *, settle_s: float = 1.0, title: str = "") -> FigureSet:
+    """The figures of one evaluation as data; matplotlib is not needed yet."""
+    by_name = {s.signal: s for s in scores}
+    names = [s.signal for s in scores if s.samples]
+    ref = ev.reference
+    sweep = None
+    if names and is_sweep(ref, settle_s):
+        tc, f = cycles(ref, ref.t[0] + settle_s)
+        sweep = (f, {name: sweep_errors(ev.series[name], ref, tc) for name in names})
+    return FigureSet(title, "PotAngle" if "PotAngle" in ev.reference_name else "true tilt", float(ref.t[0]),
+                     list(scores), [estimator_plot(n, ev.series[n], ref, by_name.get(n), settle_s) for n in names],
+                     sweep)
+
+
+def write(fs: FigureSet, out_dir: Path, *, svg: bool = False) -> list[Path]:
+    """Draw a :class:`FigureSet` into ``out_dir`` (created); returns the files written."""
     plt = _pyplot()
     try:
         out_dir.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise TiltcanError(f"--plot {out_dir}: cannot create the folder: {exc.strerror or exc}") from exc
-    ref_label = "PotAngle" if "PotAngle" in ev.reference_name else "true tilt"
-    by_name = {s.signal: s for s in scores}
     written: list[Path] = []
-    names = [s.signal for s in scores if s.samples]
-    for name in names:
-        fig = estimator_figure(plt, name, ev.series[name], ev.reference, ref_label, by_name.get(name), settle_s, title)
-        written += _save(fig, out_dir / f"estimator-{name}", svg)
+    for e in fs.estimators:
+        fig = estimator_figure(plt, e, fs.t0, fs.ref_label, fs.title)
+        written += _save(fig, out_dir / f"estimator-{e.name}", svg)
         plt.close(fig)
-    if names:
-        fig = errors_figure(plt, scores, title)
+    if fs.estimators:
+        fig = errors_figure(plt, fs.scores, fs.title)
         written += _save(fig, out_dir / "errors", svg)
         plt.close(fig)
-    if names and is_sweep(ev.reference, settle_s):
-        fig = sweep_figure(plt, ev.series, ev.reference, names, settle_s, title)
+    if fs.sweep is not None:
+        fig = sweep_figure(plt, fs.sweep[0], fs.sweep[1], fs.title)
         written += _save(fig, out_dir / "error-vs-frequency", svg)
         plt.close(fig)
     return written
+
+
+def evaluation_figures(ev: "Evaluated", scores: Sequence[Score], out_dir: Path, *, svg: bool = False,
+                       settle_s: float = 1.0, title: str = "") -> list[Path]:
+    """Every figure of one evaluation into ``out_dir`` (created); returns the files written."""
+    return write(prepare(ev, scores, settle_s=settle_s, title=title), out_dir, svg=svg)

@@ -35,3 +35,50 @@ def test_sweep_errors_per_cycle_by_hand() -> None:
     assert np.allclose(got, [1.0, 2.0, 4.0])
     empty = sweep_errors(Series(t, np.full(t.size, np.nan)), ref, crossings)
     assert np.isnan(empty).all()
+
+
+def test_a_figure_set_holds_no_line_of_the_logs_length(tmp_path) -> None:
+    """plots.prepare reduces the series (so evaluate can drop them before matplotlib): every
+    array it keeps is at most MAX_POINTS long, the band's extremes are the series', and
+    plots.write draws the figures from it alone."""
+    from types import SimpleNamespace
+
+    import pytest
+
+    from tiltcan import plots
+    from tiltcan.evaluation import score
+
+    pytest.importorskip("matplotlib")
+    rng = np.random.default_rng(5)
+    t = np.arange(600_001) * 0.01  # 100 minutes at 100 Hz
+    truth = 5.0 * np.sin(0.05 * t)
+    series = {"TiltAngle": Series(t, truth + rng.normal(0.0, 0.05, t.size)),
+              "TiltKalman": Series(t[::50], truth[::50] + 0.2)}  # 12,001 points: drawn as a line
+    series["TiltAngle"].value[300_000] = 3.0 + truth[300_000]  # an error spike of 3 deg
+    ev = SimpleNamespace(series=series, reference=Series(t, truth), reference_name="true tilt")
+    scores = score(series, ev.reference, settle_s=1.0)
+    fs = plots.prepare(ev, scores, settle_s=1.0, title="long")
+    del ev, series
+
+    def arrays(x):
+        if isinstance(x, np.ndarray):
+            yield x
+        elif isinstance(x, (tuple, list)):
+            for y in x:
+                yield from arrays(y)
+        elif isinstance(x, dict):
+            for y in x.values():
+                yield from arrays(y)
+        elif hasattr(x, "__dataclass_fields__"):
+            for name in x.__dataclass_fields__:
+                yield from arrays(getattr(x, name))
+
+    sizes = [a.size for a in arrays(fs)]
+    assert sizes and max(sizes) <= plots.MAX_POINTS
+    angle = next(e for e in fs.estimators if e.name == "TiltAngle")
+    assert isinstance(angle.error, plots.Band) and float(np.nanmax(angle.error.hi)) == pytest.approx(3.0, abs=0.25)
+    kalman = next(e for e in fs.estimators if e.name == "TiltKalman")
+    assert not isinstance(kalman.estimate, plots.Band) and kalman.estimate[0].size == 12_001 - 2
+    written = plots.write(fs, tmp_path)
+    assert sorted(p.name for p in written) == ["errors.png", "estimator-TiltAngle.png", "estimator-TiltKalman.png"]
+    assert all(p.stat().st_size > 10_000 for p in written)

@@ -89,21 +89,23 @@ def _do_evaluate(args: argparse.Namespace) -> int:
     wrap = lambda frames, what: track(frames, what, quiet=args.quiet, every=1024)  # noqa: E731
     ev = evalsource.load(args.output, settings, args.truth, args.inputs, wrap)
     scores = score(ev.series, ev.reference, settle_s=args.settle)
+    bad, processed, reference_name = ev.e2e_failures, ev.processed, ev.reference_name
     figures = []
     if args.plot is not None:
         from tiltcan import plots
 
-        figures = plots.evaluation_figures(ev, scores, args.plot, svg=args.svg, settle_s=args.settle,
-                                           title=args.output.name)
-    bad = ev.e2e_failures
+        figure_set = plots.prepare(ev, scores, settle_s=args.settle, title=args.output.name)
+        del ev  # the series, before matplotlib comes in (a 4 h log's are ~250 MB)
+        return_freed_memory()
+        figures = plots.write(figure_set, args.plot, svg=args.svg)
     if args.json:
         json.dump({"e2e_failures": bad, "scores": [s.__dict__ for s in scores],
                    "figures": [str(f) for f in figures]}, sys.stdout, indent=2)
         print()
     else:
         console = Console()
-        what = f"{args.output} (processed here)" if ev.processed else str(args.output)
-        console.print(scores_table(scores, f"{what}: error against {ev.reference_name}"))
+        what = f"{args.output} (processed here)" if processed else str(args.output)
+        console.print(scores_table(scores, f"{what}: error against {reference_name}"))
         for f in figures:
             console.print(f"figure: {f}")
         if bad:
