@@ -94,17 +94,25 @@ def test_auto_without_vehicle_frames_is_todays_output_and_true_waits_for_them(tm
     assert (s["DiagTurnCompensation"].value == TURN_COMPENSATION["NO_INPUTS"]).all()
 
 
-def _pass_inputs(scenario: str, seed: int, saturate: tuple[float, float] | None = None):
-    """The input streams of a simulated log as the batch engine's turn pass reads them."""
+def _pass_inputs(scenario: str, seed: int, saturate: tuple[float, float] | None = None,
+                 stop: tuple[float, float] | None = None, jump: tuple[float, float] | None = None):
+    """The input streams of a simulated log as the batch engine's turn pass reads them; ``stop``:
+    speed 0 from .. to (s), the yaw rate 0.3 deg/s there (a standstill: the yaw bias is learnt)."""
     from tiltcan.offline.inputs import InputStream
 
     r = simulate(scenario, seed=seed)
     yaw = r.yaw_dps.copy()
     if saturate is not None:
         yaw[(r.yaw_t >= saturate[0]) & (r.yaw_t < saturate[1])] = 250.0
+    speed = r.speed_mps.copy()
+    if jump is not None:  # a wheel slipping: +5 m/s from one frame to the next (speed_rate)
+        speed[(r.speed_t >= jump[0]) & (r.speed_t < jump[1])] += 5.0
+    if stop is not None:
+        speed[(r.speed_t >= stop[0]) & (r.speed_t < stop[1])] = 0.0
+        yaw[(r.yaw_t >= stop[0]) & (r.yaw_t < stop[1])] = 0.3
     cols = {"pendulum": (r.pendulum_t, {"PendulumAngle": r.pendulum_deg}),
             "accel": (r.accel_t, {"AccelX": r.accel_x, "AccelY": r.accel_y}),
-            "speed": (r.speed_t, {"VehicleSpeed": r.speed_mps}), "yaw": (r.yaw_t, {"YawRate": yaw})}
+            "speed": (r.speed_t, {"VehicleSpeed": speed}), "yaw": (r.yaw_t, {"YawRate": yaw})}
     t_all = np.concatenate([c[0] for c in cols.values()])
     rank = np.empty(t_all.size, dtype=np.int64)
     rank[np.argsort(t_all, kind="stable")] = np.arange(t_all.size)  # file position: by time
@@ -115,20 +123,29 @@ def _pass_inputs(scenario: str, seed: int, saturate: tuple[float, float] | None 
     return streams, t_all.size
 
 
-@pytest.mark.parametrize("scenario,saturate", [("turn-slip", None), ("turn", (9.0, 9.5)), ("roundabout", None)])
-def test_compiled_pass_equals_the_objects_methods(scenario, saturate) -> None:
+@pytest.mark.parametrize("scenario,saturate,stop,jump", [
+    ("turn-slip", None, None, None), ("turn", (9.0, 9.5), None, None), ("roundabout", None, None, None),
+    ("turn", None, (2.0, 4.0), None), ("turn", None, None, (6.0, 7.0))])
+def test_compiled_pass_equals_the_objects_methods(scenario, saturate, stop, jump) -> None:
     if batch_turn.run_turn is None:  # as test_adaptive_batch's kernel check: a failure under CI=true
         reason = "tiltcan.offline._turn_kernel is not built (reinstall: make venv)"
         if os.environ.get("CI", "").lower() == "true":
             pytest.fail(f"CI=true: {reason}", pytrace=False)
         pytest.skip(reason)
-    streams, n = _pass_inputs(scenario, 1, saturate)
+    streams, n = _pass_inputs(scenario, 1, saturate, stop, jump)
     s = dataclasses.replace(EstimationSettings(), turn=TurnSettings())
     fast, slow = batch_turn.turn_pass(s, streams, n), batch_turn.turn_pass(s, streams, n, fast=False)
     for name in ("beta", "beta_lp", "beta_rad", "stiffness", "a_beta", "active", "speed", "made"):
         assert np.array_equal(getattr(fast, name), getattr(slow, name), equal_nan=True), name
     assert fast.counts == slow.counts
-    reason = {"turn-slip": "force_mismatch", "turn": "yaw_saturated", "roundabout": None}[scenario]
+    assert fast.state.yaw_bias == slow.state.yaw_bias
+    for attr in ("_v_t", "_v", "_slope", "_r_t", "_r", "_still_since", "_yaw_sum", "_yaw_n", "_hold_until"):
+        assert np.array_equal(getattr(fast.state, attr), getattr(slow.state, attr), equal_nan=True), attr
+    assert list(fast.state._speeds) == list(slow.state._speeds)  # the slope window carried to a next chunk
+    if stop:  # the standstill's yaw samples went to on_yaw: its bias learnt, and the same
+        assert fast.state.yaw_bias == pytest.approx(0.3, abs=0.01)
+    reason = {"turn-slip": "force_mismatch", "roundabout": None,
+              "turn": "yaw_saturated" if saturate else "speed_rate" if jump else None}[scenario]
     if reason:  # the hand-over ran
         assert fast.counts[reason] > 0
     assert np.abs(fast.beta).max() > 10.0

@@ -1,16 +1,17 @@
 """The whole settings tree: one frozen dataclass, each table owned by its subsystem."""
 
-from dataclasses import dataclass, field
+from dataclasses import field
 
 from tiltcan.estimation.settings import EstimationSettings
 from tiltcan.live.settings import BusSettings, DaemonSettings
 from tiltcan.pipeline.settings import InputsSettings, OutputsSettings
 from tiltcan.profiles.settings import ProfilesSettings
+from tiltcan.schema import settings_dataclass
 from tiltcan.supervision.settings import SupervisionSettings
 from tiltcan.vehicle.settings import IdsSettings, VehicleSettings
 
 
-@dataclass(frozen=True)
+@settings_dataclass
 class Settings:
     bus: BusSettings = field(default_factory=BusSettings)
     daemon: DaemonSettings = field(default_factory=DaemonSettings)

@@ -1,15 +1,15 @@
 """Settings of the estimators (TOML table ``[estimation]``). Angles in the TOML are deg."""
 
-from dataclasses import dataclass, field
+from dataclasses import field
 
-from tiltcan.schema import setting
+from tiltcan.schema import setting, settings_dataclass
 
 ESTIMATORS = ("accel", "pendulum", "alg1", "alg2", "alg3", "kalman", "adaptive")
 MEASUREMENTS = ("accel", "pendulum", "alg1", "alg2", "alg3", "model")
 KALMAN_ENGINES = ("floats", "filterpy")
 
 
-@dataclass(frozen=True)
+@settings_dataclass
 class PendulumSettings:
     """The pendulum's normalised parameters (eq. 20-22): C and I_p divided by m g l_p."""
 
@@ -23,7 +23,7 @@ class PendulumSettings:
     )
 
 
-@dataclass(frozen=True)
+@settings_dataclass
 class DifferentiatorSettings:
     window: int = setting(16, unit="samples", min=2, max=256, doc="w of eq. 22; window of the causal differentiators")
     prefilter_hz: float = setting(6.0, unit="Hz", min=0.0, max=1000.0, doc="low-pass before differentiating; 0 = off")
@@ -33,7 +33,7 @@ class DifferentiatorSettings:
     )
 
 
-@dataclass(frozen=True)
+@settings_dataclass
 class Alg3Settings:
     """Algorithm 3 (eq. 30) parameters; fixed until live supervision updates them."""
 
@@ -43,7 +43,7 @@ class Alg3Settings:
     n: float = setting(0.0, unit="s", min=-8.0, max=8.0, doc="N: coefficient of the gyro rate outside asin")
 
 
-@dataclass(frozen=True)
+@settings_dataclass
 class KalmanSettings:
     measurement: str = setting("model", choices=MEASUREMENTS, doc="measurement fused with the gyro (eq. 8-11)")
     gyro_noise: float = setting(0.05, unit="deg/s/sqrt(Hz)", min=0.0, exclusive_min=True, max=100.0, doc="gyro white-noise density")
@@ -65,7 +65,7 @@ class KalmanSettings:
     )
 
 
-@dataclass(frozen=True)
+@settings_dataclass
 class AdaptiveSettings:
     """The ``adaptive`` estimator (issue 10): model measurement, innovation-adaptive R."""
 
@@ -80,7 +80,7 @@ class AdaptiveSettings:
     nonlinear: bool = setting(True, doc="the pendulum model without linearising in psi (large swings)")
 
 
-@dataclass(frozen=True)
+@settings_dataclass
 class OutputFilterSettings:
     enabled: bool = setting(False, doc="apply the paper's FIR low-pass to every angle output")
     taps: int = setting(51, unit="taps", min=3, max=511, doc="FIR length (the paper: 50th order = 51 taps)")
@@ -88,7 +88,7 @@ class OutputFilterSettings:
     rate_hz: float = setting(1000.0, unit="Hz", min=10.0, max=10000.0, doc="rate the FIR runs at (inputs resampled)")
 
 
-@dataclass(frozen=True)
+@settings_dataclass
 class TurnSettings:
     """Turn compensation by VehicleSpeed x YawRate (docs/physics.md, "On a moving vehicle")."""
 
@@ -148,7 +148,7 @@ class TurnSettings:
     )
 
 
-@dataclass(frozen=True)
+@settings_dataclass
 class AccelSettings:
     """The accelerometer's calibration (``tiltcan calibrate --fit accel``: still holds at several
     angles against PotAngle) and its noise, used by ``adaptive``'s still fusion (issue 10)."""
@@ -173,7 +173,7 @@ class AccelSettings:
     )
 
 
-@dataclass(frozen=True)
+@settings_dataclass
 class StillSettings:
     """``adaptive``'s still fusion (issue 10): while the body is still, average the calibrated
     accelerometer (and the filter's own estimate) over the whole still period."""
@@ -202,7 +202,7 @@ class StillSettings:
     )
 
 
-@dataclass(frozen=True)
+@settings_dataclass
 class MountingSettings:
     """3-D mounting errors compensated at the estimators' input (estimation/mounting.py; docs/physics.md
     M1-M4). Used only with the vehicle inputs (``estimation.turn.enabled``)."""
@@ -235,7 +235,7 @@ class MountingSettings:
         return self.identify_crosstalk or self.yaw_crosstalk != 0.0 or self.hinge_yaw != 0.0
 
 
-@dataclass(frozen=True)
+@settings_dataclass
 class EstimationSettings:
     primary: str = setting("adaptive", choices=ESTIMATORS, doc="estimator sent as TiltAngle")
     gap_s: float = setting(

@@ -4,8 +4,9 @@
 
 Pendulum and accelerometer samples run on a C struct of :class:`TurnCompensation`'s state,
 repeating ``advance`` (with ``_check_force`` and ``_SecondOrderLP.step``) and ``on_accel``'s
-float operations in the same order; VehicleSpeed and YawRate samples (50-100 Hz) and every
-pendulum sample that would count an implausible input go to the object's own methods, the
+float operations in the same order, and ``on_speed`` and ``on_yaw`` (their slope window and
+standstill sums included); a speed or yaw sample that counts as implausible and every pendulum
+sample that would go to the object's own methods, the
 struct written back first (:func:`_store`) and read again after. A change to those methods
 must be made here too: tests/logs/test_batch_turn.py holds the batch pass and the stream
 byte-identical.
@@ -26,6 +27,9 @@ cdef double FORCE_PERSIST = _turn._FORCE_PERSIST_S
 cdef double STRAIGHT = _turn._STRAIGHT_ACCEL
 cdef double G_REF_TAU = _turn._G_REF_TAU_S
 cdef double LEAN_TAU = _turn._LEAN_TAU_S
+cdef double SLOPE_WINDOW = _turn._SLOPE_WINDOW_S
+cdef double STANDSTILL = _turn._STANDSTILL_S
+DEF QN = 64  # speed samples the slope window can hold here (more: the object's own method)
 
 cdef enum:
     P = 0
@@ -34,8 +38,13 @@ cdef enum:
 
 
 cdef struct S:
-    # read only here (written by on_speed / on_yaw / _implausible)
-    double v_t, r_t, v, r, slope, hold_until, yaw_bias
+    # on_speed / on_yaw's state (their usual cases run here; _implausible's hold is read only)
+    double v_t, r_t, v, r, slope, hold_until, yaw_bias, still_since, yaw_sum
+    long yaw_n
+    double qt[QN]  # the slope window (TurnCompensation._speeds), oldest first
+    double qv[QN]
+    int qn
+    bint q_over
     # written here
     double fx, fy, a_t, a_start, pred, pred_t, g_ref, mismatch_since
     bint force_bad, active
@@ -43,12 +52,29 @@ cdef struct S:
     double ly, lz, lu, lt
     bint lstarted
     # settings
-    double stale, lag, max_lat, limit, j, k, l
+    double stale, lag, max_lat, limit, j, k, l, yaw_fs, max_rate
 
 
 cdef void _load_inputs(object c, S* s) except *:
     s.v_t, s.r_t, s.v, s.r, s.slope = c._v_t, c._r_t, c._v, c._r, c._slope
-    s.hold_until, s.yaw_bias = c._hold_until, c.yaw_bias
+    s.hold_until, s.yaw_bias, s.still_since = c._hold_until, c.yaw_bias, c._still_since
+    s.yaw_sum, s.yaw_n = c._yaw_sum, c._yaw_n
+    speeds = c._speeds
+    s.qn = 0
+    s.q_over = len(speeds) > QN  # never at 50-100 Hz over 0.2 s: then the object keeps the window
+    if not s.q_over:
+        for tq, vq in speeds:
+            s.qt[s.qn], s.qv[s.qn] = tq, vq
+            s.qn += 1
+
+
+cdef void _store_inputs(object c, S* s) except *:
+    c._v_t, c._r_t, c._v, c._r, c._slope = s.v_t, s.r_t, s.v, s.r, s.slope
+    c.yaw_bias, c._still_since, c._yaw_sum, c._yaw_n = s.yaw_bias, s.still_since, s.yaw_sum, s.yaw_n
+    if not s.q_over:
+        speeds = c._speeds
+        speeds.clear()
+        speeds.extend([(s.qt[i], s.qv[i]) for i in range(s.qn)])
 
 
 cdef void _load(object c, S* s) except *:
@@ -61,9 +87,11 @@ cdef void _load(object c, S* s) except *:
     s.ly, s.lz, s.lu, s.lt, s.lstarted, s.k, s.l = lp.y, lp.z, lp.u, lp.t, lp.started, lp.k, lp.l
     st = c.settings
     s.stale, s.lag, s.max_lat, s.limit, s.j = st.stale_s, st.speed_lag_s, st.max_lateral_accel, st.max_force_mismatch, c._j
+    s.yaw_fs, s.max_rate = st.yaw_full_scale, st.max_speed_rate
 
 
 cdef void _store(object c, S* s) except *:
+    _store_inputs(c, s)
     c._fx, c._fy, c._a_t, c._a_start, c._pred, c._pred_t = s.fx, s.fy, s.a_t, s.a_start, s.pred, s.pred_t
     c._g_ref, c._mismatch_since, c._force_bad, c.active = s.g_ref, s.mismatch_since, s.force_bad, s.active
     c.beta, c.beta_lp, c.beta_rad, c.stiffness = s.beta, s.beta_lp, s.beta_rad, s.stiffness
@@ -156,6 +184,43 @@ cdef bint _advance(S* s, double t, double phi):
     return True
 
 
+cdef bint _speed(S* s, double t, double v):
+    """TurnCompensation.on_speed's usual case; False (nothing changed) where it would count an
+    implausible slope, or its window does not fit here: the object's method then."""
+    cdef int first = 0, n = s.qn, i
+    cdef double t0, v0, slope
+    if not (t > s.v_t and v == v and fabs(v) != INFINITY):
+        return True  # on_speed ignores it
+    if s.q_over:
+        return False
+    if not (s.v_t > -INFINITY and t - s.v_t <= s.stale):
+        n = 0  # stale: the window restarts
+    while first < n and s.qt[first] < t - SLOPE_WINDOW:
+        first += 1
+    if first == n:  # the new sample is the window's oldest too
+        t0, v0 = t, v
+    else:
+        t0, v0 = s.qt[first], s.qv[first]
+    slope = (v - v0) / (t - t0) if t > t0 else 0.0
+    if t - t0 >= 0.5 * SLOPE_WINDOW and fabs(slope) > s.max_rate and v > 0.0 and v0 > 0.0:
+        return False
+    if n - first == QN:
+        return False
+    for i in range(n - first):
+        s.qt[i], s.qv[i] = s.qt[i + first], s.qv[i + first]
+    n -= first
+    s.qt[n], s.qv[n] = t, v
+    s.qn = n + 1
+    s.slope = slope
+    s.v_t, s.v = t, v
+    if v > 0.0:
+        s.still_since = NAN
+        s.yaw_sum, s.yaw_n = 0.0, 0
+    elif s.still_since != s.still_since:
+        s.still_since = t
+    return True
+
+
 def run_turn(object comp, const int8_t[::1] ks, const double[::1] ts, const double[::1] xs,
              const double[::1] ys, double[::1] bp, double[::1] blp, double[::1] brad, double[::1] bst,
              double[::1] abeta, uint8_t[::1] active, double[::1] speed, Py_ssize_t ip, Py_ssize_t ia):
@@ -195,9 +260,18 @@ def run_turn(object comp, const int8_t[::1] ks, const double[::1] ts, const doub
             abeta[ia] = s.beta
             ia += 1
         elif kind == V:
-            on_v(t, x)
-            _load_inputs(comp, &s)
+            if not _speed(&s, t, x):
+                _store_inputs(comp, &s)
+                on_v(t, x)
+                _load_inputs(comp, &s)
+        elif t > s.r_t and fabs(x) < s.yaw_fs:  # on_yaw, in range (saturated: the object's)
+            s.r_t, s.r = t, x
+            if s.still_since == s.still_since and t - s.still_since >= STANDSTILL and t - s.v_t <= s.stale:
+                s.yaw_sum += x  # standing still: the yaw gyro reads its bias
+                s.yaw_n += 1
+                s.yaw_bias = s.yaw_sum / s.yaw_n
         else:
+            _store_inputs(comp, &s)
             on_r(t, x)
             _load_inputs(comp, &s)
         active[e] = s.active

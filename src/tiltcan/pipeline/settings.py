@@ -1,14 +1,14 @@
 """Settings of the pipeline (TOML tables ``[inputs.*]`` and ``[outputs]``)."""
 
-from dataclasses import dataclass, field
+from dataclasses import field
 
-from tiltcan.schema import setting
+from tiltcan.schema import setting, settings_dataclass
 
 # Units an input map may state (README); "" = the DBC's unit string.
 UNITS = ("", "km/h", "mph", "m/s", "deg/s", "rad/s", "g", "m/s^2", "deg", "rad")
 
 
-@dataclass(frozen=True)
+@settings_dataclass
 class InputSettings:
     e2e: bool = setting(True, doc="check E2E CRC and counter (off for sensors that do not send E2E)")
     deadline_s: float = setting(
@@ -48,7 +48,7 @@ def _input(e2e: bool = True) -> InputSettings:
     return InputSettings(e2e=e2e)
 
 
-@dataclass(frozen=True)
+@settings_dataclass
 class InputsSettings:
     pendulum: InputSettings = field(default_factory=_input)
     gyro: InputSettings = field(default_factory=_input)
@@ -62,7 +62,7 @@ class InputsSettings:
     )
 
 
-@dataclass(frozen=True)
+@settings_dataclass
 class OutputsSettings:
     estimate_cycle_ms: int = setting(0, unit="ms", min=0, max=10000, doc="TiltEstimate cycle; 0 = GenMsgCycleTime of the DBC")
     algorithms_cycle_ms: int = setting(0, unit="ms", min=0, max=10000, doc="TiltAlgorithms* cycle; 0 = DBC")

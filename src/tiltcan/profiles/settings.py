@@ -1,14 +1,14 @@
 """Settings of the output profiles (TOML tables ``[profiles]``, ``[profiles.j1939]``, ``[profiles.canopen]``)."""
 
-from dataclasses import dataclass, field
+from dataclasses import field
 
-from tiltcan.schema import setting
+from tiltcan.schema import setting, settings_dataclass
 
 AXES = ("roll", "pitch")
 ON_LOST = ("next", "silent")
 
 
-@dataclass(frozen=True)
+@settings_dataclass
 class J1939Settings:
     enabled: bool = setting(False, doc="send SSI2 (PGN 61481) and DM1 as a J1939 node, with address claiming")
     preferred_address: int = setting(226, min=0, max=253, doc="the source address claimed first (J1939-81)")
@@ -33,7 +33,7 @@ class J1939Settings:
     dm1_cycle_ms: int = setting(1000, unit="ms", min=100, max=10000, doc="DM1 (active faults) cycle")
 
 
-@dataclass(frozen=True)
+@settings_dataclass
 class CANopenSettings:
     enabled: bool = setting(False, doc="be a CiA 410 inclinometer (NMT, SDO server, TPDO1, heartbeat, EMCY)")
     node_id: int = setting(10, min=1, max=127, doc="CANopen node-ID")
@@ -46,7 +46,7 @@ class CANopenSettings:
     )
 
 
-@dataclass(frozen=True)
+@settings_dataclass
 class ProfilesSettings:
     tiltcan: bool = setting(True, doc="send tiltcan's own frames (dbc/tiltcan.dbc)")
     axis: str = setting("roll", choices=AXES, doc="which inclinometer axis TiltAngle is (the mounting decides)")

@@ -1,9 +1,9 @@
 """Settings of live supervision (TOML table ``[supervision]``, eq. 29-30)."""
 
-from dataclasses import dataclass, field, fields
+from dataclasses import field, fields
 
 from tiltcan.errors import ConfigError
-from tiltcan.schema import setting
+from tiltcan.schema import setting, settings_dataclass
 
 # The parameters supervision may adapt, by group: Algorithm 3's K, L, M, N (eq. 30) and
 # the gyro-driven pendulum model's damping, inertia and lever (estimation.pendulum).
@@ -12,7 +12,7 @@ MODEL_PARAMS = ("damping", "inertia", "lever")
 GROUPS = ("alg3", "model")
 
 
-@dataclass(frozen=True)
+@settings_dataclass
 class SupervisionBounds:
     """The box every supervised parameter must stay in; an update leaving it is rejected."""
 
@@ -43,7 +43,7 @@ class SupervisionBounds:
         return getattr(self, f"{name}_min"), getattr(self, f"{name}_max")
 
 
-@dataclass(frozen=True)
+@settings_dataclass
 class SupervisionSettings:
     enabled: bool = setting(
         False,

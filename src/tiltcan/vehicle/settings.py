@@ -4,14 +4,12 @@ The per-role input map (which message and signal each input comes from) lives in
 ``[inputs.<role>]`` table (:class:`tiltcan.pipeline.settings.InputSettings`).
 """
 
-from dataclasses import dataclass
-
-from tiltcan.schema import setting
+from tiltcan.schema import setting, settings_dataclass
 
 _ID = dict(unit="", min=0, max=0x7FF)
 
 
-@dataclass(frozen=True)
+@settings_dataclass
 class VehicleSettings:
     """The vehicle's own DBC, which input roles may be mapped to (``[inputs.<role>] message``)."""
 
@@ -25,7 +23,7 @@ def _id(doc: str) -> int:
     return setting(0, doc=doc + "; 0 = the DBC's", **_ID)  # type: ignore[arg-type]
 
 
-@dataclass(frozen=True)
+@settings_dataclass
 class IdsSettings:
     """tiltcan's own 11-bit CAN IDs, to move them off the vehicle's (checked against [vehicle] dbc)."""
 

@@ -8,7 +8,8 @@ feeds every sample to the streaming methods; tests/estimation/test_adaptive_batc
 two bit-identical.
 
 The usual cases (a gyro sample inside a block of a running filter, a pendulum sample between
-filter updates, an accelerometer sample) run on a C struct of the state; every other sample
+filter updates or at one, with FloatEngine's predict and update, an accelerometer sample) run
+on a C struct of the state; every other sample
 is handed to the streaming object: the struct is written back to it (:func:`_store`), the
 object's own method runs, the struct is read again (:func:`_load`). The usual cases repeat the
 streaming methods' float operations in the same order (the still fusion's sums are
@@ -16,12 +17,13 @@ StillFusion.on_gyro/on_pendulum/on_accel's): a change to AdaptiveTilt, Nonlinear
 StillFusion's per-sample methods must be made here too, and those tests fail until it is.
 """
 
-from libc.math cimport sin, cos, fabs, INFINITY, NAN
+from libc.math cimport sin, cos, fabs, pow, INFINITY, NAN
 from libc.stdint cimport int8_t, int64_t
 
-from tiltcan.estimation.algorithms import DEG as _DEG
+from tiltcan.estimation.algorithms import DEG as _DEG, RAD as _RAD
 
-cdef double DEG = _DEG  # the streaming code's constant, not a second copy of it
+cdef double DEG = _DEG  # the streaming code's constants, not a second copy of them
+cdef double RAD = _RAD
 
 cdef enum:
     PENDULUM = 0
@@ -33,7 +35,9 @@ cdef struct State:
     double gt, gv, acc, acc_dt, phi, nxt
     bint init
     # FloatEngine
-    double b, theta
+    double b, theta, P00, P01, P11
+    # AdaptiveTilt.on_measurement: the innovation power, the last update's time
+    double s, last_update
     # NonlinearPendulum
     double psi, p, u, nt
     bint started
@@ -55,7 +59,8 @@ cdef void _load(object est, State* s, double l) except *:
     s.gt, s.gv, s.acc, s.acc_dt = est._gt, est._gv, est._acc, est._acc_dt
     phi = est._phi
     s.phi, s.init, s.nxt = phi, est.initialised, est._next
-    s.b, s.theta = e.b, e.theta
+    s.b, s.theta, s.P00, s.P01, s.P11 = e.b, e.theta, e.P00, e.P01, e.P11
+    s.s, s.last_update = est._s, est._last_update
     s.psi, s.p, s.u, s.nt, s.started = nm.psi, nm._p, nm._u, nm._t, nm.started
     seen, s.cphi, s.sphi = nm._trig
     s.trig_ok = seen is phi  # NonlinearPendulum.step's test
@@ -74,7 +79,9 @@ cdef void _load(object est, State* s, double l) except *:
 
 cdef void _store(object est, State* s) except *:
     """What the usual cases change (the sums go back into the still fusion's lists, in place)."""
-    nm, sf = est.nmodel, est.still
+    e, nm, sf = est.engine, est.nmodel, est.still
+    e.theta, e.b, e.P00, e.P01, e.P11 = s.theta, s.b, s.P00, s.P01, s.P11
+    est._s, est._last_update, est._next = s.s, s.last_update, s.nxt
     cdef object phi = s.phi  # one float object: the trig test sees it as the encoder angle cos/sin belong to
     est._gt, est._gv, est._acc, est._acc_dt, est._phi = s.gt, s.gv, s.acc, s.acc_dt, phi
     nm.psi, nm._p, nm._u, nm._t = s.psi, s.p, s.u, s.nt
@@ -102,6 +109,8 @@ def run_kernel(object est, const int8_t[::1] ks, const double[::1] ts, const dou
     sf = est.still
     tol, block, ox, oy = sf._angle_tol, sf._block, sf._ox, sf._oy
     cdef bint use_accel = sf._use_accel
+    cdef double period, tau, gain, rmin, rmax, qg, qb
+    period, tau, gain, rmin, rmax, qg, qb = est._period, est._tau, est._gain, est._rmin, est._rmax, est._qg, est._qb
     on_g, on_p = est.on_gyro, est.on_pendulum
     cdef State s
     _load(est, &s, l)
@@ -109,6 +118,7 @@ def run_kernel(object est, const int8_t[::1] ks, const double[::1] ts, const dou
     cdef int kind
     cdef bint gap
     cdef double t, x, y, dt, acc1, acc_dt1, u, ph, h, ju0, ju, d1, e1, p1, d2, e2, psi1, kf, dt2, turn1, ax, ay, c, sn, rx
+    cdef double z, za, w, r, ks0, ks1, p00, p01, p11, sk
     for n in range(stops.shape[0]):
         stop = stops[n]
         while i < stop:
@@ -168,7 +178,49 @@ def run_kernel(object est, const int8_t[::1] ks, const double[::1] ts, const dou
                     s.p1 += x * x
                     s.pn += 1
                     continue
-                _store(est, &s)  # a filter update (or its start)
+                if s.init and s.gt != -INFINITY:
+                    # AdaptiveTilt.on_pendulum, then on_measurement's update (t >= its next time)
+                    s.phi, s.trig_ok = x, False
+                    s.beta, s.fs = ys[i - 1], zs[i - 1]
+                    s.p0 += x
+                    s.p1 += x * x
+                    s.pn += 1
+                    z = x + s.psi * RAD  # phi + psi_deg
+                    if z != z:
+                        continue
+                    w = s.nxt + period
+                    s.nxt = t if t > w else w  # max(next + period, t)
+                    dt = s.acc_dt  # _flush: FloatEngine.predict over the integrated gyro (eq. 9, 4)
+                    if dt > 0.0:
+                        u = s.acc / dt
+                        s.theta += dt * (u - s.b)
+                        p01, p11 = s.P01, s.P11
+                        s.P00 += -2.0 * dt * p01 + dt * dt * p11 + (qg * dt + qb * pow(dt, 3.0) / 3.0)
+                        s.P01 = p01 - dt * p11 + -qb * dt * dt / 2.0
+                        s.P11 = p11 + qb * dt
+                        s.acc = s.acc_dt = 0.0
+                    za = z + (s.gv - s.b) * (s.gt - t)  # moved to the state's time
+                    y = za - s.theta  # eq. 6
+                    w = (t - s.last_update) / tau
+                    w = w if w < 1.0 else 1.0  # min(1.0, ...)
+                    s.last_update = t
+                    s.s += w * (y * y - s.s)  # innovation power
+                    r = gain * s.s  # AdaptiveTilt.r: min(max(gain s, r_min), r_max)
+                    r = rmin if rmin > r else r
+                    r = rmax if rmax < r else r
+                    p00, p01, p11 = s.P00, s.P01, s.P11  # FloatEngine.update (eq. 6-8, Joseph form)
+                    y = za - s.theta
+                    sk = p00 + r
+                    ks0, ks1 = p00 / sk, p01 / sk
+                    s.theta += ks0 * y
+                    s.b += ks1 * y
+                    w = 1.0 - ks0
+                    s.P00 = w * w * p00 + ks0 * ks0 * r
+                    s.P01 = w * (p01 - ks1 * p00) + ks0 * ks1 * r
+                    s.P11 = p11 - 2.0 * ks1 * p01 + ks1 * ks1 * (p00 + r)
+                    s.b0 = s.b  # the bias the pendulum model's input subtracts (_load's)
+                    continue
+                _store(est, &s)  # the filter's start
                 on_p(t, x, ys[i - 1], zs[i - 1], ws[i - 1])
                 _load(est, &s, l)
             elif use_accel:  # StillFusion.on_accel
