@@ -71,3 +71,27 @@ def test_repeated_timestamps_and_tiny_inputs():
         found = span_periods(arr)
         assert np.array_equal(found.period, after, equal_nan=True)
         assert found.intervals == state.intervals and list(state.span_times) == arr[found.anchor:].tolist()
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_carried_periods_go_on_from_any_split_bit_for_bit(seed):
+    """A chunk of frames after earlier ones (offline/chunked.py): carried_periods from the
+    InputState the earlier frames left gives the stream's periods and end state, for splits
+    anywhere (in a span, right after an outage, at and around block boundaries, one frame)."""
+    from tiltcan.offline.periods import carried_periods
+
+    t = _schedule(seed)
+    _, after = _stream(t)
+    rng = np.random.default_rng(100 + seed)
+    splits = sorted({1, 2, 3, HOLD_FRAMES, HOLD_FRAMES + 1, 5 * HOLD_FRAMES - 1, *rng.integers(4, t.size - 2, 12).tolist()})
+    for cut in splits:
+        for stop in (cut + 1, cut + 2, min(cut + 700, t.size)):
+            head, part = t[:cut], t[cut:stop]
+            state, _ = _stream(head)
+            got = carried_periods(part, state.frames, state.span_times, state.last_time, state.intervals,
+                                  state.block_max, state.prior_max)
+            assert np.array_equal(got.period, after[cut:stop], equal_nan=True), (cut, stop)
+            end, _ = _stream(t[:stop])
+            assert got.span_times == list(end.span_times), (cut, stop)
+            assert got.intervals == end.intervals, (cut, stop)
+            assert (got.block_max, got.prior_max) == (end.block_max, end.prior_max), (cut, stop)

@@ -15,7 +15,7 @@ import numpy as np
 
 from tiltcan.offline.frames import FrameArrays
 from tiltcan.offline.wirevec import MessageLayout, crc8, raw, scaled
-from tiltcan.offline.periods import span_periods
+from tiltcan.offline.periods import carried_periods, span_periods
 from tiltcan.pipeline.inputs import INPUT_MESSAGE, InputState, own_checks
 from tiltcan.offline.vehicle import vehicle_frames, vehicle_input
 from tiltcan.wire.counter import COUNTER_INVALID, COUNTER_MODULO, CounterVerdict
@@ -192,9 +192,12 @@ def _sequential(t: np.ndarray, counters: np.ndarray | None, idx: np.ndarray, nam
 def _all_accepted(t: np.ndarray, counters: np.ndarray | None, state: InputState, lost: np.ndarray,
                   idx: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
     """The common case over arrays: no counter 15, no repeated counter, time always moving on
-    (then every frame is accepted). None otherwise."""
+    (then every frame is accepted). None otherwise. An input that has frames already (a
+    chunk after others, offline/chunked.py) goes on from its state."""
     n = t.size
-    if n == 0 or state.frames or state.counter._last is not None:  # noqa: SLF001
+    if n and state.frames:
+        return _carried_accepted(t, counters, state, lost, idx)
+    if n == 0 or state.counter._last is not None:  # noqa: SLF001
         return None
     dt = np.diff(t)
     if (dt <= 0).any():
@@ -226,3 +229,40 @@ def _all_accepted(t: np.ndarray, counters: np.ndarray | None, state: InputState,
     state.span_times.extend(t[found.anchor:].tolist())
     state.intervals, state.block_max, state.prior_max = found.intervals, found.block_max, found.prior_max
     return np.ones(n, dtype=bool), period
+
+
+def _carried_accepted(t: np.ndarray, counters: np.ndarray | None, state: InputState, lost: np.ndarray,
+                      idx: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    """:func:`_all_accepted` for an input whose state has taken frames before these: the
+    counter goes on from the tracker's last, the time from ``state.last_time`` and the period
+    from its span and blocks (:func:`carried_periods`)."""
+    tracker = state.counter
+    dt = np.diff(np.concatenate(([state.last_time], t)))
+    if (dt <= 0).any():
+        return None
+    delta = None
+    if counters is not None:
+        if tracker._last is None or (counters == COUNTER_INVALID).any():  # noqa: SLF001
+            return None
+        delta = np.diff(np.concatenate(([tracker._last], counters))) % COUNTER_MODULO  # noqa: SLF001
+        if (delta == 0).any():
+            return None
+    found = carried_periods(t, state.frames, state.span_times, state.last_time, state.intervals,
+                            state.block_max, state.prior_max)
+    period = found.period
+    if delta is not None:  # CounterTracker.update per frame, as _all_accepted's
+        before = np.concatenate(([state.period], period[:-1]))
+        with np.errstate(invalid="ignore", divide="ignore"):
+            elapsed = dt / before
+        laps = (before > 0.0) & (elapsed > delta + COUNTER_MODULO / 2)
+        if laps.any():
+            extra = np.where(laps, COUNTER_MODULO * np.rint((elapsed - delta) / COUNTER_MODULO), 0).astype(np.int64)
+            lost[idx] += delta - 1 + extra
+        elif (delta != 1).any():
+            lost[idx] += delta - 1
+        tracker._last = int(counters[-1])  # noqa: SLF001
+    state.last_time, state.period, state.frames = float(t[-1]), float(period[-1]), state.frames + t.size
+    state.span_times.clear()
+    state.span_times.extend(found.span_times)
+    state.intervals, state.block_max, state.prior_max = found.intervals, found.block_max, found.prior_max
+    return np.ones(t.size, dtype=bool), period

@@ -8,6 +8,7 @@ the spans, the block maxima and the period are each one array expression.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Sequence
 
 import numpy as np
 
@@ -48,3 +49,50 @@ def span_periods(t: np.ndarray) -> Periods:
     k = n - 1
     intervals = (float(dt[-1]), float(dt[-2]) if n > 2 else np.inf) if n > 1 else (np.inf, np.inf)
     return Periods(period, int(anchor[k]), intervals, float(run.ravel()[k]), float(prior[k // HOLD_FRAMES]))
+
+
+@dataclass
+class Carried:
+    """:func:`carried_periods`: the periods, and the state the InputState has after them."""
+
+    period: np.ndarray
+    span_times: list[float]     # the span's times after the last frame (InputState.span_times)
+    intervals: tuple[float, float]
+    block_max: float
+    prior_max: float
+
+
+def carried_periods(t: np.ndarray, frames: int, span_times: Sequence[float], last_time: float,
+                    intervals: tuple[float, float], block_max: float, prior_max: float) -> Carried:
+    """The period after each frame of ``t`` (non-empty, each after the one before and after
+    ``last_time``) fed to an InputState that has taken ``frames`` > 0 frames already and holds
+    the other arguments (a chunk of a log after the ones before it): the same operations as
+    :meth:`InputState.accept` per frame, as :func:`span_periods` does for a fresh one."""
+    n = t.size
+    prefix = np.asarray(span_times, dtype=np.float64)  # the span so far (ends at last_time)
+    m = prefix.size
+    ext = np.concatenate((prefix, t))
+    j = np.arange(m, m + n)  # the new frames' positions in ext
+    dt = np.diff(np.concatenate(([last_time], t)))
+    hist = np.concatenate(([intervals[1], intervals[0]], dt))  # oldest first: before, last, then dt
+    last, before = hist[1:n + 1], hist[:n]
+    breaks = dt >= _GAP_PERIODS * np.minimum(last, before)
+    first = np.maximum.accumulate(np.where(breaks, j, 0))  # the span's first frame (0: the carried span's)
+    anchor = np.maximum(j - SPAN_FRAMES, first)
+    count = j - anchor
+    with np.errstate(invalid="ignore", divide="ignore"):
+        span = np.where(count > 0, (ext[j] - ext[anchor]) / count, -np.inf)
+    offset = frames % HOLD_FRAMES  # the new frames' place in their first block of HOLD_FRAMES
+    blocks = -(-(offset + n) // HOLD_FRAMES)
+    padded = np.full(blocks * HOLD_FRAMES, -np.inf)
+    padded[offset:offset + n] = span
+    if offset:
+        padded[offset - 1] = block_max  # the block goes on: its maximum so far
+    run = np.maximum.accumulate(padded.reshape(blocks, HOLD_FRAMES), axis=1)
+    prior = np.concatenate(([prior_max if offset else block_max], run[:-1, -1]))
+    longest = np.maximum(run, prior[:, None]).ravel()[offset:offset + n]
+    period = np.where(longest > 0.0, longest, np.nan)
+    k = offset + n - 1
+    new_intervals = (float(dt[-1]), float(dt[-2]) if n > 1 else float(intervals[0]))
+    return Carried(period, ext[int(anchor[-1]):].tolist(), new_intervals, float(run.ravel()[k]),
+                   float(prior[k // HOLD_FRAMES]))
