@@ -12,7 +12,7 @@ from tests.cli.ttyrun import piped, tiltcan
 from tiltcan.cli import main
 from tiltcan.evaluation import Series
 from tiltcan.logs import FrameWriter
-from tiltcan.plots import cycles, is_sweep
+from tiltcan.evaluation.plots import cycles, is_sweep
 from tiltcan.wire import Codec
 
 SNA = math.nan

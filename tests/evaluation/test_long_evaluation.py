@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from tiltcan.evaluation import Series
-from tiltcan.plots import BUCKETS, envelope, sweep_errors
+from tiltcan.evaluation.plots import BUCKETS, envelope, sweep_errors
 
 
 def test_a_long_line_is_drawn_as_its_min_max_band() -> None:
@@ -45,7 +45,7 @@ def test_a_figure_set_holds_no_line_of_the_logs_length(tmp_path) -> None:
 
     import pytest
 
-    from tiltcan import plots
+    from tiltcan.evaluation import plots
     from tiltcan.evaluation import score
 
     pytest.importorskip("matplotlib")

@@ -8,7 +8,7 @@ import pytest
 
 from tiltcan.config import load_settings
 from tiltcan.errors import TiltcanError
-from tiltcan.livedemo import run_live, virtual_channel
+from tiltcan.cli.demo_live import run_live, virtual_channel
 from tiltcan.monitor import loop
 from tiltcan.sim import simulate
 from tiltcan.sim.logwriter import iter_frames

@@ -3,7 +3,7 @@
 No hardware and no root. Offline (the default): simulate -> CAN log -> ``tiltcan
 process`` -> score against the physics' truth. ``--live``: the sensor frames are played
 in real time on python-can's in-process virtual bus (or ``--channel vcan0``), the real
-daemon loop estimates, the monitor shows the bus live (:mod:`tiltcan.livedemo`). Both
+daemon loop estimates, the monitor shows the bus live (:mod:`tiltcan.cli.demo_live`). Both
 leave the input and output logs, the evaluation table, the figures and the commands
 to replay and inspect them in the output folder.
 """
@@ -85,7 +85,7 @@ def _do_demo(args: argparse.Namespace) -> int:
         console.print(f"   rig parameters (as a perfect calibration would find them) -> {args.params}")
 
     if args.live:
-        from tiltcan.livedemo import run_live, virtual_channel
+        from tiltcan.cli.demo_live import run_live, virtual_channel
 
         channel = args.channel or (virtual_channel() if args.interface == "virtual" else "vcan0")
         settings = settings_from_args(args, **{"bus.interface": args.interface, "bus.channel": channel})
@@ -122,8 +122,8 @@ def _do_demo(args: argparse.Namespace) -> int:
     console.print(Panel("\n".join(lines), title="4. TiltEstimate frames (candump -L :: cantools decode)"))
 
     if not args.no_plot:
-        from tiltcan import plots
-        from tiltcan.evalsource import Evaluated
+        from tiltcan.evaluation import plots
+        from tiltcan.evaluation.sources import Evaluated
 
         png = _plot(result, series, out / "demo.png")
         ev = Evaluated(series, bad, truth, str(summary.truth), False, sim_log)
@@ -189,7 +189,7 @@ def _write_commands(out: Path, sim_log: Path, tilt_log: Path, params: Path, live
 
 def _plot(result, series, path: Path) -> Path | None:
     """The demo's overview: truth and the main estimates above, their errors below."""
-    from tiltcan import plots
+    from tiltcan.evaluation import plots
     from tiltcan.errors import TiltcanError
 
     try:

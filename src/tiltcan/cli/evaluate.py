@@ -1,7 +1,7 @@
 """``tiltcan evaluate LOG [--truth FILE | --inputs IN] [--plot DIR]``: score output frames against a reference.
 
 LOG is tiltcan's output log, or an input log that is run through the pipeline first
-(its truth sidecar found beside it): :mod:`tiltcan.evalsource`. Figures: :mod:`tiltcan.plots`.
+(its truth sidecar found beside it): :mod:`tiltcan.evaluation.sources`. Figures: :mod:`tiltcan.evaluation.plots`.
 """
 
 from __future__ import annotations
@@ -81,18 +81,18 @@ def _do_evaluate(args: argparse.Namespace) -> int:
 
     return_freed_memory()  # a long log's read-back frees many blocks on its way to a few arrays
 
-    from tiltcan import evalsource
+    from tiltcan.evaluation import sources
     from tiltcan.cli.progress import track
     from tiltcan.evaluation import score
 
     settings = settings_from_args(args)
     wrap = lambda frames, what: track(frames, what, quiet=args.quiet, every=1024)  # noqa: E731
-    ev = evalsource.load(args.output, settings, args.truth, args.inputs, wrap)
+    ev = sources.load(args.output, settings, args.truth, args.inputs, wrap)
     scores = score(ev.series, ev.reference, settle_s=args.settle)
     bad, processed, reference_name = ev.e2e_failures, ev.processed, ev.reference_name
     figures = []
     if args.plot is not None:
-        from tiltcan import plots
+        from tiltcan.evaluation import plots
 
         figure_set = plots.prepare(ev, scores, settle_s=args.settle, title=args.output.name)
         del ev  # the series, before matplotlib comes in (a 4 h log's are ~250 MB)

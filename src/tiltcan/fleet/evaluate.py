@@ -47,15 +47,15 @@ def reference_for(output: Path, truth: Path | None, inputs: Path | None) -> tupl
 def score_log(output: Path, truth: Path | None, inputs: Path | None, settle_s: float,
               settings: "Settings | None" = None) -> LogScores:
     """One log's scores; an input log is run through the pipeline (``settings``) first, as
-    ``tiltcan evaluate LOG`` does (:func:`tiltcan.evalsource.load`)."""
-    from tiltcan import evalsource
+    ``tiltcan evaluate LOG`` does (:func:`tiltcan.evaluation.sources.load`)."""
+    from tiltcan.evaluation import sources
     from tiltcan.config import Settings
     from tiltcan.evaluation import score
 
     result = LogScores(output.name)
     try:
         kind, ref_path = reference_for(output, truth, inputs)
-        ev = evalsource.load(output, settings if settings is not None else Settings(),
+        ev = sources.load(output, settings if settings is not None else Settings(),
                              ref_path if kind == "truth" else None, ref_path if kind == "inputs" else None)
         scores = score(ev.series, ev.reference, settle_s=settle_s)
     except TiltcanError as exc:

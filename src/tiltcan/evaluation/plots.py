@@ -24,14 +24,14 @@ from typing import TYPE_CHECKING, Sequence, Union
 import numpy as np
 
 from tiltcan.errors import TiltcanError
-from tiltcan.evaluation import Score, Series
+from tiltcan.evaluation.scoring import Score, Series
 
 if TYPE_CHECKING:
     from types import ModuleType
 
     from matplotlib.figure import Figure
 
-    from tiltcan.evalsource import Evaluated
+    from tiltcan.evaluation.sources import Evaluated
 
 FONT = {"font.size": 12, "axes.titlesize": 14, "axes.labelsize": 13, "legend.fontsize": 11,
         "xtick.labelsize": 11, "ytick.labelsize": 11}

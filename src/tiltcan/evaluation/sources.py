@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING, Callable, Iterable, Iterator
 import can
 
 from tiltcan.errors import LogFormatError
-from tiltcan.evaluation import ANGLE_SIGNALS, Series, decode_outputs, load_truth, pot_reference
+from tiltcan.evaluation.scoring import ANGLE_SIGNALS, Series, decode_outputs, load_truth, pot_reference
 from tiltcan.logs import read_frames, run_frames
 from tiltcan.offline.readback import ARRAY_SUFFIXES
 from tiltcan.wire import Codec
