@@ -197,3 +197,38 @@ def test_estimate_period_p99_does_not_move_while_supervision_runs(phases):
           f"{p99_off * 1e3:.2f} ms; noise {noise * 1e3:.2f} ms; per replay "
           f"{[(p['on'], round(p['p99'] * 1e3, 2), round(p['floor_p99'] * 1e3, 2)) for p in phases]}")
     assert p99_on <= p99_off + noise + 0.0005, (p99_on, p99_off, noise)
+
+def test_updates_are_published_and_persisted(run):
+    """Replay 2 (off): SupervisionCost SNA. Replay 3 (on again, from the params file's set):
+    updates counted, the cost published, ParamK moved from the 40 % off start, and the
+    state file holds the last published set (replay 4 is off: nothing rewrites it)."""
+    job, off = run
+    ev = _events(job)
+    db = fr.database()
+    rec = fr.read_log(job.dir / "rec.log")
+    cost_off = _signal(db, rec, PARAMS_C, "SupervisionCost", ev["play2"], ev["played2"])
+    assert cost_off and all(v >= SNA24 for _, v in cost_off), cost_off[:3]  # SNA while supervision is off
+    updates = _signal(db, rec, PARAMS_C, "SupervisionUpdates", ev["play3"], ev["played3"])
+    assert updates[-1][1] >= 1, updates[-5:]
+    cost_on = [v for _, v in _signal(db, rec, PARAMS_C, "SupervisionCost", ev["played3"] - 1.0, ev["played3"])]
+    assert cost_on and all(isinstance(v, float) and 0.0 < v < 50.0 for v in cost_on), cost_on[:3]
+    k = _signal(db, rec, PARAMS_A, "ParamK", ev["played3"] - 1.0, ev["played3"])
+    assert k and all(abs(v - off["k"]) > 1e-3 for _, v in k), k[:3]  # moved from the 40 % off start
+    state = json.loads((job.dir / "state.json").read_text())
+    assert state["updates"] >= 1 and state["params"]["k"] == pytest.approx(k[-1][1], abs=1e-6)
+
+
+def test_sighup_applies_a_changed_params_file_and_keeps_it_on_a_bad_one(run):
+    job, _ = run
+    ev = _events(job)
+    db = fr.database()
+    rec = fr.read_log(job.dir / "rec.log")
+    after = _signal(db, rec, PARAMS_A, "ParamK", ev["hup"] + 0.5, ev["hup_end"])
+    kept = _signal(db, rec, PARAMS_A, "ParamK", ev["badhup"] + 0.5, ev["badhup_end"])
+    assert after and all(abs(v - NEW_K) < 1e-6 for _, v in after), after[:3]
+    assert kept and all(abs(v - NEW_K) < 1e-6 for _, v in kept), kept[:3]
+    err = job.text("run.err")
+    failed = [line for line in err.splitlines() if "reload failed" in line]
+    assert len(failed) == 1 and "params.toml" in failed[0] and "estimation.alg3.k" in failed[0], failed
+
+
