@@ -214,16 +214,7 @@ def _all_accepted(t: np.ndarray, counters: np.ndarray | None, state: InputState,
     period = found.period
     if delta is not None:
         # CounterTracker.update: delta - 1 lost, plus whole laps of 15 when the time says so
-        before = period[:-1]
-        with np.errstate(invalid="ignore", divide="ignore"):
-            elapsed = dt / before
-        known = before > 0.0
-        laps = known & (elapsed > delta + COUNTER_MODULO / 2)
-        if laps.any():
-            extra = np.where(laps, COUNTER_MODULO * np.rint((elapsed - delta) / COUNTER_MODULO), 0).astype(np.int64)
-            lost[idx[1:]] += delta - 1 + extra
-        elif (delta != 1).any():  # else no frame was lost
-            lost[idx[1:]] += delta - 1
+        _count_lost(dt, period[:-1], delta, lost, idx[1:])
         state.counter._last = int(counters[-1])  # noqa: SLF001
     state.last_time, state.period, state.frames = float(t[-1]), float(period[-1]), n
     state.span_times.extend(t[found.anchor:].tolist())
@@ -251,18 +242,23 @@ def _carried_accepted(t: np.ndarray, counters: np.ndarray | None, state: InputSt
                             state.block_max, state.prior_max)
     period = found.period
     if delta is not None:  # CounterTracker.update per frame, as _all_accepted's
-        before = np.concatenate(([state.period], period[:-1]))
-        with np.errstate(invalid="ignore", divide="ignore"):
-            elapsed = dt / before
-        laps = (before > 0.0) & (elapsed > delta + COUNTER_MODULO / 2)
-        if laps.any():
-            extra = np.where(laps, COUNTER_MODULO * np.rint((elapsed - delta) / COUNTER_MODULO), 0).astype(np.int64)
-            lost[idx] += delta - 1 + extra
-        elif (delta != 1).any():
-            lost[idx] += delta - 1
+        _count_lost(dt, np.concatenate(([state.period], period[:-1])), delta, lost, idx)
         tracker._last = int(counters[-1])  # noqa: SLF001
     state.last_time, state.period, state.frames = float(t[-1]), float(period[-1]), state.frames + t.size
     state.span_times.clear()
     state.span_times.extend(found.span_times)
     state.intervals, state.block_max, state.prior_max = found.intervals, found.block_max, found.prior_max
     return np.ones(t.size, dtype=bool), period
+
+
+def _count_lost(dt: np.ndarray, before: np.ndarray, delta: np.ndarray, lost: np.ndarray, where: np.ndarray) -> None:
+    """CounterTracker.update's lost frames over arrays: ``delta`` - 1, plus whole laps of 15
+    when the time since the last frame (``dt``) over the period then (``before``) says so."""
+    with np.errstate(invalid="ignore", divide="ignore"):
+        elapsed = dt / before
+    laps = (before > 0.0) & (elapsed > delta + COUNTER_MODULO / 2)
+    if laps.any():
+        extra = np.where(laps, COUNTER_MODULO * np.rint((elapsed - delta) / COUNTER_MODULO), 0).astype(np.int64)
+        lost[where] += delta - 1 + extra
+    elif (delta != 1).any():  # else no frame was lost
+        lost[where] += delta - 1
